@@ -1,0 +1,5 @@
+"""``python -m egospeedup`` is the ``egospeedup`` command."""
+
+from egospeedup.cli import run
+
+run()

@@ -1,0 +1,262 @@
+"""The ``egospeedup`` command line: one thin function per subcommand.
+
+Each command parses its options, calls one library function, prints a short report and
+exits. Library errors (:class:`egospeedup.errors.EgoSpeedupError`) and option errors
+become one line on stderr and a non-zero exit code; nothing prints a traceback.
+Heavy libraries are imported inside the commands that need them, so ``--help``,
+``tempo`` and ``retime`` start fast and never import torch or mujoco.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from egospeedup import __version__
+from egospeedup.errors import EgoSpeedupError
+
+app = typer.Typer(
+    name="egospeedup",
+    help="Transfer the phase-wise tempo of human demonstrations to robot demonstrations "
+    "(EgoSpeedUp), so that a behaviour-cloning policy learns to work faster.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"egospeedup {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_version, is_eager=True, help="Print the version and exit."
+        ),
+    ] = False,
+) -> None:
+    """Transfer human manipulation tempo to robot demonstrations (EgoSpeedUp).
+
+    Data flow: robot.h5 + human.csv --tempo--> tempo.csv --retime--> retimed.h5.
+    """
+
+
+# Enums are defined in the library; imported here only for their (tiny) module.
+from egospeedup.tempotable import Agg, Scope, TimeBase  # noqa: E402
+
+RobotFile = Annotated[
+    Path,
+    typer.Argument(
+        help="Robot episodes, HDF5 in the robomimic layout (/data/<demo>/actions).",
+        show_default=False,
+    ),
+]
+RobotPhases = Annotated[
+    Path | None,
+    typer.Option(
+        "--robot-phases",
+        help="Phase table CSV (demo,phase,start,end) with robot boundaries, for episodes "
+        "without a phase_boundaries attribute (or to override it).",
+        show_default=False,
+    ),
+]
+
+
+@app.command()
+def tempo(
+    robot: RobotFile,
+    human: Annotated[
+        Path,
+        typer.Argument(
+            help="Human phase table, CSV with header demo,phase,start,end.", show_default=False
+        ),
+    ],
+    output: Annotated[
+        Path,
+        typer.Option(
+            "-o",
+            "--output",
+            help="Tempo table to write (CSV); its provenance goes to OUTPUT.json.",
+            show_default=False,
+        ),
+    ],
+    agg: Annotated[
+        Agg, typer.Option(help="Aggregate of the pairwise ratios l_R/l_H over references (Eq. 5).")
+    ] = Agg.mean,
+    scope: Annotated[
+        Scope,
+        typer.Option(
+            help="phase: one tempo per episode and phase; global: T_e / mean T_m for every phase (ablation)."
+        ),
+    ] = Scope.phase,
+    refs: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            help="Use M human references drawn at random with --seed.  [default: all]",
+            show_default=False,
+        ),
+    ] = None,
+    seed: Annotated[int, typer.Option(min=0, help="Seed of the reference draw.")] = 0,
+    time_base: Annotated[
+        TimeBase,
+        typer.Option(
+            help="steps: compare recorded steps (paper); seconds: scale ratios by human-fps / robot fps."
+        ),
+    ] = TimeBase.steps,
+    human_fps: Annotated[
+        float,
+        typer.Option(help="Human recording rate in Hz, > 0 (for --time-base seconds)."),
+    ] = 20.0,
+    robot_phases: RobotPhases = None,
+    plot: Annotated[
+        Path | None,
+        typer.Option(
+            help="Also draw the tempo profile of a few episodes (PNG).", show_default=False
+        ),
+    ] = None,
+    plot_episodes: Annotated[int, typer.Option(min=1, help="Episodes in the --plot figure.")] = 4,
+) -> None:
+    """Estimate phase-wise target tempo factors from human demonstrations.
+
+    For robot episode e, phase p and human reference m: r = l_R(e,p) / l_H(m,p);
+    tempo = max(1, mean over m of r) (Eqs. 3-5 of the paper). Writes one row per
+    episode and phase and prints the tempo per phase over episodes.
+
+    Example: egospeedup tempo data/example/robot.h5 data/example/human.csv -o tempo.csv
+    """
+    from egospeedup.atomic import check_output_path
+    from egospeedup.display import format_table
+    from egospeedup.tempotable import (
+        SUMMARY_HEADER,
+        TempoConfig,
+        estimate_tempo,
+        summary_rows,
+        write_tempo_table,
+    )
+
+    inputs = [robot, human, robot_phases]
+    check_output_path(output, inputs)
+    check_output_path(output.with_name(output.name + ".json"), inputs)
+    if plot is not None:
+        check_output_path(plot, [*inputs, output])
+    config = TempoConfig(agg.value, scope.value, refs, seed, time_base.value, human_fps)
+    result = estimate_tempo(robot, human, config, robot_phases)
+    write_tempo_table(output, result)
+    title = (
+        f"tempo over {len(result.episodes)} robot episodes, {len(result.refs)} human references "
+        f"({config.scope}, {config.agg}, {config.time_base})"
+    )
+    typer.echo(format_table(SUMMARY_HEADER, summary_rows(result), title))
+    typer.echo(f"wrote {output} (+ {output.name}.json)")
+    if plot is not None:
+        from egospeedup.plots import plot_tempo_profile
+
+        plot_tempo_profile(plot, result, plot_episodes)
+        typer.echo(f"wrote {plot}")
+
+
+@app.command()
+def retime(
+    robot: RobotFile,
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="Retimed HDF5 file to write.", show_default=False)
+    ],
+    tempo: Annotated[
+        Path | None,
+        typer.Option(
+            "--tempo",
+            help="Tempo table from `egospeedup tempo` (EgoSpeedUp, per phase).",
+            show_default=False,
+        ),
+    ] = None,
+    factor: Annotated[
+        float | None,
+        typer.Option(
+            "--factor",
+            min=1.0,
+            help="One tempo F for every step (the Global Fx baseline).",
+            show_default=False,
+        ),
+    ] = None,
+    horizon: Annotated[
+        int, typer.Option("--horizon", "-H", min=1, help="Actions per chunk, H.")
+    ] = 16,
+    robot_phases: RobotPhases = None,
+) -> None:
+    """Build retimed action chunks for behaviour cloning.
+
+    For each episode and step t with tempo v (that of the phase containing t), chunk
+    j = a(t + (j+1)v - 1) for j = 0..H-1, linearly interpolated and clamped to the last
+    action (Eq. 2). Copies the input exactly and adds per episode action_chunks
+    (T, H, A), tempo (T,) and chunk_pad (T, H).
+
+    Example: egospeedup retime data/example/robot.h5 --tempo tempo.csv -o retimed.h5
+    """
+    from egospeedup.retime import retime_file
+
+    s = retime_file(
+        robot,
+        output,
+        tempo_path=tempo,
+        factor=factor,
+        horizon=horizon,
+        robot_phases_path=robot_phases,
+        progress=sys.stderr.isatty(),
+    )
+    typer.echo(
+        f"wrote {s.path}: {s.episodes} episodes, {s.steps} steps, method {s.method}, "
+        f"H={s.horizon}, mean tempo {s.mean_tempo:.2f}, "
+        f"{100 * s.padded_fraction:.1f}% of chunk entries padded past the episode end"
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI on ``argv`` (default ``sys.argv[1:]``) and return the exit code."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    sub = next((a for a in args if not a.startswith("-")), "")
+    prog = f"egospeedup {sub}".strip() if sub in _command_names() else "egospeedup"
+    try:
+        rv = app(args=args, prog_name="egospeedup", standalone_mode=False)
+        return rv if isinstance(rv, int) else 0
+    except EgoSpeedupError as exc:
+        _fail(prog, str(exc))
+        return exc.exit_code
+    except typer.TyperException as exc:  # option parsing (click's ClickException)
+        if type(exc).__name__ == "NoArgsIsHelpError":
+            typer.echo(exc.format_message())
+            return 0
+        ctx = getattr(exc, "ctx", None)
+        path = ctx.command_path if ctx is not None else prog
+        _fail(path, f"{exc.format_message()} (see '{path} --help')")
+        return getattr(exc, "exit_code", 2)
+    except (KeyboardInterrupt, typer.Abort):
+        _fail(prog, "interrupted; no output was written")
+        return 130
+    except OSError as exc:  # e.g. an unwritable output folder
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        _fail(prog, f"{where}{exc.strerror or exc}")
+        return 1
+
+
+def _fail(prog: str, message: str) -> None:
+    print(f"{prog}: error: {' '.join(message.split())}", file=sys.stderr)
+
+
+def _command_names() -> set[str]:
+    return {c.name or c.callback.__name__ for c in app.registered_commands}
+
+
+def run() -> None:
+    """Console-script entry point."""
+    raise SystemExit(main())

@@ -1,0 +1,333 @@
+"""Robot episodes in HDF5: the file contract, reading and validation, writing.
+
+Layout (robomimic's)::
+
+    /data                       attrs: fps (robot rate, default 10), phase_names (optional)
+    /data/<demo>                attrs: phase_boundaries (P+1,) int, 0 = b0 < ... < bP = T
+    /data/<demo>/actions        (T, A) float
+    /data/<demo>/obs/<key>      (T, ...) any number of observation datasets
+
+Episodes are ordered naturally (``demo_2`` before ``demo_10``). Boundaries missing from
+the file can come from a phase table (``--robot-phases``), which then must start each
+episode at 0 and end it at T.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+from numpy.typing import NDArray
+
+from egospeedup.errors import InputError
+from egospeedup.phases import PhaseTable, natural_key
+
+DEFAULT_ROBOT_FPS = 10.0
+#: Datasets that ``retime`` adds to each episode.
+RETIME_KEYS: tuple[str, ...] = ("action_chunks", "tempo", "chunk_pad")
+
+
+@dataclass(frozen=True)
+class EpisodeInfo:
+    """One episode's shape and phases (actions are read on demand).
+
+    Attributes:
+        name: group name under ``/data``.
+        length: T, the number of steps.
+        action_dim: A.
+        boundaries: (P+1,) int64 phase boundaries, or None when the file has none.
+        boundaries_from: ``"file"``, the phase table's path, or ``""`` when absent.
+    """
+
+    name: str
+    length: int
+    action_dim: int
+    boundaries: NDArray[np.int64] | None
+    boundaries_from: str
+
+
+@dataclass(frozen=True)
+class RobotIndex:
+    """What a robot file holds, validated, without the bulk data."""
+
+    path: Path
+    episodes: tuple[EpisodeInfo, ...]
+    fps: float
+    phase_names: tuple[str, ...] | None
+
+    @property
+    def names(self) -> list[str]:
+        return [e.name for e in self.episodes]
+
+    @property
+    def num_phases(self) -> int | None:
+        b = self.episodes[0].boundaries
+        return None if b is None else len(b) - 1
+
+    def boundaries(self) -> dict[str, NDArray[np.int64]]:
+        """Episode name -> boundaries (every episode must have them)."""
+        return {e.name: e.boundaries for e in self.episodes if e.boundaries is not None}
+
+
+def open_robot_file(path: str | Path) -> h5py.File:
+    """Open a robot HDF5 file read-only, checking that it is HDF5 and has ``/data``.
+
+    Raises:
+        InputError: missing file, not HDF5, or no ``/data`` group.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "", "no such file; expected a robot HDF5 file with a /data group")
+    if not h5py.is_hdf5(path):
+        raise InputError(
+            path, "", "not an HDF5 file; expected a robot HDF5 file with a /data group"
+        )
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise InputError(path, "", f"cannot open as HDF5 ({exc})") from None
+    if not isinstance(f.get("data", getlink=False), h5py.Group):
+        f.close()
+        raise InputError(path, "", "no /data group; expected /data/<demo>/actions per episode")
+    return f
+
+
+def episode_names(data: h5py.Group) -> list[str]:
+    """Names of the episode groups under ``/data`` in natural order."""
+    return sorted((k for k, v in data.items() if isinstance(v, h5py.Group)), key=natural_key)
+
+
+def _decode_names(raw: object) -> tuple[str, ...]:
+    arr = np.atleast_1d(np.asarray(raw))
+    return tuple(x.decode() if isinstance(x, bytes) else str(x) for x in arr.tolist())
+
+
+def validate_boundaries(
+    path: Path, where: str, b: NDArray[np.int64], length: int, num_phases: int | None
+) -> None:
+    """Check ``0 = b0 < b1 < ... < bP = T`` (and P where it is known).
+
+    Raises:
+        InputError: naming the file and episode, with the boundaries found.
+    """
+    shown = np.array2string(b, separator=", ", threshold=12)
+    if b.ndim != 1 or b.size < 2:
+        raise InputError(
+            path, where, f"phase_boundaries must be a 1-D list of P+1 >= 2 indices, got {shown}"
+        )
+    if b[0] != 0:
+        raise InputError(path, where, f"phase_boundaries must start at 0, got {shown}")
+    if np.any(np.diff(b) <= 0):
+        raise InputError(path, where, f"phase_boundaries must be strictly increasing, got {shown}")
+    if b[-1] != length:
+        raise InputError(
+            path,
+            where,
+            f"phase_boundaries must end at T = {length} (the number of actions), got {shown}",
+        )
+    if num_phases is not None and b.size - 1 != num_phases:
+        raise InputError(
+            path,
+            where,
+            f"has {b.size - 1} phases but the schema has {num_phases}; expected {num_phases + 1} boundaries",
+        )
+
+
+def read_robot_index(
+    path: str | Path,
+    robot_phases: PhaseTable | None = None,
+    require_boundaries: bool = True,
+) -> RobotIndex:
+    """Read and validate a robot file's episodes (shapes and phase boundaries).
+
+    Args:
+        path: the robot HDF5 file.
+        robot_phases: a phase table supplying boundaries; where given it takes precedence
+            over the file's ``phase_boundaries`` for the episodes it names.
+        require_boundaries: fail when an episode has no boundaries from either source.
+
+    Raises:
+        InputError: any violation of the file contract.
+    """
+    path = Path(path)
+    with open_robot_file(path) as f:
+        data = f["data"]
+        fps = float(data.attrs.get("fps", DEFAULT_ROBOT_FPS))
+        if not np.isfinite(fps) or fps <= 0:
+            raise InputError(path, "/data", f"attribute fps must be a positive number, got {fps}")
+        phase_names = (
+            _decode_names(data.attrs["phase_names"]) if "phase_names" in data.attrs else None
+        )
+        names = episode_names(data)
+        if not names:
+            raise InputError(
+                path, "/data", "holds no episodes; expected groups /data/<demo> with actions"
+            )
+        if robot_phases is not None:
+            unknown = [d for d in robot_phases.demos if d not in data]
+            if unknown:
+                raise InputError(
+                    robot_phases.path,
+                    f"line {robot_phases.lines[unknown[0]]}",
+                    f"demo {unknown[0]!r} is not an episode of {path} (episodes: {_few(names)})",
+                )
+            _check_phase_names(robot_phases, phase_names, path)
+            phase_names = phase_names or robot_phases.phase_names
+        num_phases = len(phase_names) if phase_names else None
+        episodes = []
+        for name in names:
+            grp = data[name]
+            where = f"episode {name!r}"
+            act = grp.get("actions")
+            if not isinstance(act, h5py.Dataset):
+                raise InputError(path, where, "has no 'actions' dataset; expected actions (T, A)")
+            if act.ndim != 2 or act.shape[0] < 1 or act.shape[1] < 1:
+                raise InputError(
+                    path, where, f"actions must have shape (T, A) with T, A >= 1, got {act.shape}"
+                )
+            if not (np.issubdtype(act.dtype, np.floating) or np.issubdtype(act.dtype, np.integer)):
+                raise InputError(path, where, f"actions must be numeric, got dtype {act.dtype}")
+            length = int(act.shape[0])
+            source, b = "", None
+            if robot_phases is not None and name in robot_phases.boundaries:
+                b, source = robot_phases.boundaries[name], str(robot_phases.path)
+                where_b = f"line {robot_phases.lines[name]} (episode {name!r})"
+                bpath = robot_phases.path
+            elif "phase_boundaries" in grp.attrs:
+                raw = np.asarray(grp.attrs["phase_boundaries"])
+                if not np.issubdtype(raw.dtype, np.integer):
+                    raise InputError(
+                        path, where, f"phase_boundaries must be integers, got dtype {raw.dtype}"
+                    )
+                b, source, where_b, bpath = raw.astype(np.int64), "file", where, path
+            if b is not None:
+                validate_boundaries(bpath, where_b, b, length, num_phases)
+                num_phases = len(b) - 1
+            elif require_boundaries:
+                raise InputError(
+                    path,
+                    where,
+                    "has no phase_boundaries attribute; add it or pass --robot-phases PHASES.csv "
+                    "(e.g. from `egospeedup segment`)",
+                )
+            episodes.append(EpisodeInfo(name, length, int(act.shape[1]), b, source))
+        dims = {e.action_dim for e in episodes}
+        if len(dims) > 1:
+            odd = next(e for e in episodes if e.action_dim != episodes[0].action_dim)
+            raise InputError(
+                path,
+                f"episode {odd.name!r}",
+                f"has action size {odd.action_dim} but episode {episodes[0].name!r} has "
+                f"{episodes[0].action_dim}; all episodes must share A",
+            )
+    return RobotIndex(path=path, episodes=tuple(episodes), fps=fps, phase_names=phase_names)
+
+
+def _check_phase_names(
+    table: PhaseTable, robot_names: tuple[str, ...] | None, robot_path: Path
+) -> None:
+    if table.phase_names is None or robot_names is None:
+        return
+    if table.phase_names != robot_names:
+        raise InputError(
+            table.path,
+            "",
+            f"phase names {list(table.phase_names)} differ from the robot schema "
+            f"{list(robot_names)} in {robot_path}",
+        )
+
+
+def check_schema(table: PhaseTable, index: RobotIndex) -> None:
+    """Check that a (human) phase table follows the robot file's phase schema.
+
+    Raises:
+        InputError: a different phase count, or names that differ from ``phase_names``.
+    """
+    p = index.num_phases
+    if p is not None and table.num_phases != p:
+        first = table.demos[0]
+        raise InputError(
+            table.path,
+            f"line {table.lines[first]}",
+            f"demo {first!r} has {table.num_phases} phases but the robot schema of "
+            f"{index.path} has {p}"
+            + (f" ({', '.join(index.phase_names)})" if index.phase_names else ""),
+        )
+    _check_phase_names(table, index.phase_names, index.path)
+
+
+def read_actions(f: h5py.File, path: Path, name: str) -> NDArray[np.floating]:
+    """Read one episode's actions and check they are finite.
+
+    Raises:
+        InputError: NaN or infinite values, naming the episode and the first bad step.
+    """
+    a = f["data"][name]["actions"][()]
+    if np.issubdtype(a.dtype, np.floating):
+        bad = ~np.isfinite(a)
+        if bad.any():
+            t, k = np.argwhere(bad)[0]
+            raise InputError(
+                path,
+                f"episode {name!r}",
+                f"actions contain NaN or infinite values (first at step {t}, dim {k}: {a[t, k]}); expected finite numbers",
+            )
+    return a
+
+
+def check_actions(path: str | Path, names: Sequence[str]) -> None:
+    """Validate every named episode's actions (finite), without keeping them in memory."""
+    path = Path(path)
+    with open_robot_file(path) as f:
+        for name in names:
+            read_actions(f, path, name)
+
+
+def write_robot_file(
+    path: str | Path,
+    episodes: Mapping[str, Mapping[str, object]],
+    *,
+    fps: float = DEFAULT_ROBOT_FPS,
+    phase_names: Sequence[str] | None = None,
+    attrs: Mapping[str, object] | None = None,
+) -> Path:
+    """Write robot episodes in the file contract's layout (atomically).
+
+    Args:
+        path: output HDF5 path.
+        episodes: name -> {"actions": (T, A), "obs": {key: (T, ...)},
+            "phase_boundaries": (P+1,) (optional), any other key: extra dataset}.
+        fps: robot recording rate, stored on ``/data``.
+        phase_names: optional schema names stored on ``/data``.
+        attrs: further attributes for ``/data``.
+    """
+    from egospeedup.atomic import atomic_output
+
+    path = Path(path)
+    with atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
+        data = f.create_group("data")
+        data.attrs["fps"] = float(fps)
+        if phase_names is not None:
+            data.attrs["phase_names"] = np.array(list(phase_names), dtype=h5py.string_dtype())
+        for k, v in (attrs or {}).items():
+            data.attrs[k] = v
+        for name, ep in episodes.items():
+            g = data.create_group(name)
+            for key, value in ep.items():
+                if key == "phase_boundaries":
+                    g.attrs["phase_boundaries"] = np.asarray(value, dtype=np.int64)
+                elif key == "obs":
+                    og = g.create_group("obs")
+                    for ok, ov in value.items():  # type: ignore[union-attr]
+                        og.create_dataset(ok, data=np.asarray(ov))
+                else:
+                    g.create_dataset(key, data=np.asarray(value))
+    return path
+
+
+def _few(names: Sequence[str], n: int = 5) -> str:
+    shown = ", ".join(names[:n])
+    return shown + (f", ... ({len(names)} in all)" if len(names) > n else "")

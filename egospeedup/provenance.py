@@ -1,0 +1,93 @@
+"""What made an output: the configuration and fingerprints of the inputs.
+
+Every output of egospeedup records a :func:`file_record` for each input and the
+resolved configuration, so that a result can be traced and remade.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import platform
+import sys
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from egospeedup import __version__
+
+_SMALL_FILE = 64 * 1024 * 1024  # files up to this size are hashed whole
+
+
+def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
+    """SHA-256 of a whole file, read in 1 MiB chunks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while block := fh.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+def sha256_arrays(arrays: Iterable[tuple[str, np.ndarray]]) -> str:
+    """SHA-256 over named arrays (name, dtype, shape and bytes, in the given order)."""
+    h = hashlib.sha256()
+    for name, arr in arrays:
+        arr = np.ascontiguousarray(arr)
+        h.update(f"{name}|{arr.dtype.str}|{arr.shape}|".encode())
+        h.update(arr.tobytes())
+    return h.hexdigest()
+
+
+def file_record(path: str | Path, content_sha256: str | None = None, scope: str = "") -> dict:
+    """A fingerprint of an input file.
+
+    Files up to 64 MiB are hashed whole (``sha256``). For larger HDF5 inputs a caller
+    passes ``content_sha256``, a hash of the data it actually used (e.g. actions and
+    phase boundaries), described by ``scope``, so that fingerprinting a multi-GB image
+    dataset does not cost a full read.
+    """
+    p = Path(path)
+    st = p.stat()
+    rec: dict[str, Any] = {
+        "path": str(p),
+        "size": st.st_size,
+        "mtime": _dt.datetime.fromtimestamp(st.st_mtime, _dt.timezone.utc).isoformat(),
+    }
+    if st.st_size <= _SMALL_FILE:
+        rec["sha256"] = sha256_file(p)
+    if content_sha256 is not None:
+        rec["content_sha256"] = content_sha256
+        rec["content_scope"] = scope
+    return rec
+
+
+def run_record(command: str, config: dict, inputs: dict[str, dict]) -> dict:
+    """The provenance block written beside (or inside) every output."""
+    return {
+        "tool": "egospeedup",
+        "version": __version__,
+        "command": command,
+        "argv": sys.argv,
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "python": platform.python_version(),
+        "config": config,
+        "inputs": inputs,
+    }
+
+
+def to_json(obj: Any) -> str:
+    """JSON text of a provenance record (numpy scalars and paths converted)."""
+
+    def default(o: Any) -> Any:
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        if isinstance(o, Path):
+            return str(o)
+        raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+    return json.dumps(obj, indent=2, default=default, sort_keys=False)

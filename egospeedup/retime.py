@@ -1,0 +1,247 @@
+"""Tempo-based action retiming, Eq. (2) of the paper, and the streaming file writer.
+
+The pure functions come first: given one episode's actions (T, A) and a per-step tempo
+(T,), build the retimed action chunks (T, H, A). :func:`retime_file` applies them to a
+whole HDF5 file, episode by episode. This is the one implementation of the retiming
+formula in the project: training's nominal chunks (tempo 1) use it too.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from egospeedup.atomic import atomic_output, check_output_path, copy_file
+from egospeedup.episodes import RETIME_KEYS, open_robot_file, read_actions, read_robot_index
+from egospeedup.errors import UsageError
+from egospeedup.phases import read_phase_table
+from egospeedup.provenance import file_record, run_record, to_json
+from egospeedup.tempo import step_tempo
+
+DEFAULT_HORIZON = 16
+
+# Index slack when deciding that a chunk index ran past the last action: interpolation
+# indices such as t + (j+1)*1.1 - 1 carry rounding error of order 1e-15 * T.
+_PAD_EPS = 1e-9
+
+
+def retime_indices(tempo: ArrayLike, horizon: int) -> NDArray[np.float64]:
+    """Fractional source indices of Eq. (2): ``idx[t, j] = t + (j+1) * v[t] - 1``.
+
+    Args:
+        tempo: (T,) tempo factor of the window starting at each step, ``v >= 1``.
+        horizon: H, the number of actions per chunk (>= 1).
+
+    Returns:
+        (T, H) float64 indices into the episode's actions (not yet clamped).
+    """
+    v = np.asarray(tempo, dtype=np.float64)
+    t = np.arange(v.shape[0], dtype=np.float64)[:, None]
+    j1 = np.arange(1, horizon + 1, dtype=np.float64)[None, :]
+    return t + j1 * v[:, None] - 1.0
+
+
+def interpolate_actions(
+    actions: ArrayLike, indices: ArrayLike
+) -> tuple[NDArray[np.floating], NDArray[np.bool_]]:
+    """Actions at fractional indices by linear interpolation, clamped at the episode end.
+
+    ``a(s) = (1 - f) a[floor(s)] + f a[floor(s) + 1]`` with ``f = s - floor(s)``; indices
+    past ``T - 1`` take the last action and are flagged in the pad mask.
+
+    Args:
+        actions: (T, A) actions of one episode.
+        indices: (...,) fractional indices, >= 0.
+
+    Returns:
+        ``(values, pad)``: values (..., A) in the actions' floating dtype (float64 for
+        integer actions), and pad (...,) bool, true where the index ran past ``T - 1``.
+    """
+    a = np.asarray(actions)
+    if not np.issubdtype(a.dtype, np.floating):
+        a = a.astype(np.float64)
+    last = a.shape[0] - 1
+    s = np.asarray(indices, dtype=np.float64)
+    pad = s > last + _PAD_EPS
+    s = np.clip(s, 0.0, float(last))
+    i0 = np.floor(s).astype(np.int64)
+    frac = (s - i0).astype(a.dtype)[..., None]
+    i1 = np.minimum(i0 + 1, last)
+    values = a[i0] * (1 - frac) + a[i1] * frac
+    return values, pad
+
+
+def retime_chunks(
+    actions: ArrayLike, tempo: ArrayLike, horizon: int
+) -> tuple[NDArray[np.floating], NDArray[np.bool_]]:
+    """Retimed action chunks of one episode, Eq. (2) with Eq. (6)'s per-window tempo.
+
+    ``chunks[t, j] = a(t + (j+1) v[t] - 1)`` for ``j = 0..H-1``, linearly interpolated,
+    clamped to the last action. With ``v = 1`` this is the original chunk of Eq. (1),
+    ``[a_t, ..., a_{t+H-1}]``.
+
+    Args:
+        actions: (T, A) actions of one episode.
+        tempo: (T,) tempo of the window starting at each step (or a scalar for all).
+        horizon: H >= 1.
+
+    Returns:
+        ``(chunks, pad)``: chunks (T, H, A) and pad (T, H) bool.
+    """
+    a = np.asarray(actions)
+    v = np.broadcast_to(np.asarray(tempo, dtype=np.float64), (a.shape[0],))
+    return interpolate_actions(a, retime_indices(v, horizon))
+
+
+# --------------------------------------------------------------------------------------
+# The streaming file writer
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RetimeSummary:
+    """What :func:`retime_file` wrote."""
+
+    path: Path
+    method: str
+    horizon: int
+    episodes: int
+    steps: int
+    mean_tempo: float
+    """Mean per-step tempo over all steps."""
+    padded_fraction: float
+    """Fraction of chunk entries whose index ran past the episode's last action."""
+
+
+def retime_file(
+    robot_path: str | Path,
+    out_path: str | Path,
+    *,
+    tempo_path: str | Path | None = None,
+    factor: float | None = None,
+    horizon: int = DEFAULT_HORIZON,
+    robot_phases_path: str | Path | None = None,
+    progress: bool = False,
+) -> RetimeSummary:
+    """Retime every episode of a robot file and write the result to ``out_path``.
+
+    The output holds the input exactly (a byte copy: datasets keep their chunking and
+    compression; attributes, including ``phase_boundaries``, are kept) plus, per episode, ``action_chunks`` (T, H, A),
+    ``tempo`` (T,) and ``chunk_pad`` (T, H) bool. ``/data`` records the method, horizon,
+    source and tempo table. Episodes are processed one at a time, so memory does not grow
+    with the dataset. Retiming an already retimed file replaces its chunks (the space of
+    the old ones is not reclaimed; ``h5repack`` does that). Exactly one of ``tempo_path`` (EgoSpeedUp, per phase) or ``factor``
+    (Global F x) is given.
+
+    Raises:
+        UsageError: bad option combination, horizon < 1, factor < 1, output = an input.
+        InputError: an invalid robot file or tempo table.
+    """
+    from egospeedup.tempotable import load_sidecar, read_tempo_table
+
+    if (tempo_path is None) == (factor is None):
+        raise UsageError("give exactly one of --tempo TEMPO.csv or --factor F")
+    if horizon < 1:
+        raise UsageError(f"--horizon must be >= 1, got {horizon}")
+    if factor is not None and not (math.isfinite(factor) and factor >= 1.0):
+        raise UsageError(f"--factor must be a finite number >= 1, got {factor}")
+    robot_path, out_path = Path(robot_path), Path(out_path)
+    check_output_path(out_path, [robot_path, tempo_path, robot_phases_path])
+
+    robot_phases = read_phase_table(robot_phases_path) if robot_phases_path else None
+    index = read_robot_index(robot_path, robot_phases, require_boundaries=tempo_path is not None)
+    phase_tempo = read_tempo_table(tempo_path, index) if tempo_path is not None else None
+
+    # Validation pass over the (small) action arrays: fail before any copying, and
+    # fingerprint exactly the data that determines the chunks.
+    digest = hashlib.sha256()
+    with open_robot_file(robot_path) as fin:
+        for ep in index.episodes:
+            a = read_actions(fin, robot_path, ep.name)
+            digest.update(ep.name.encode() + a.tobytes())
+            if ep.boundaries is not None:
+                digest.update(ep.boundaries.tobytes())
+
+    method = "egospeedup" if phase_tempo is not None else "global"
+    config = {
+        "method": method,
+        "horizon": horizon,
+        "factor": factor,
+        "tempo_table": str(tempo_path) if tempo_path else None,
+        "robot_phases": str(robot_phases_path) if robot_phases_path else None,
+    }
+    inputs = {
+        "robot": {
+            **file_record(robot_path, digest.hexdigest(), "episode names, actions, boundaries"),
+        }
+    }
+    if tempo_path is not None:
+        inputs["tempo_table"] = file_record(tempo_path)
+        side = load_sidecar(tempo_path)
+        if side is not None:
+            inputs["tempo_table"]["made_by"] = {
+                "config": side.get("config"),
+                "inputs": side.get("inputs"),
+            }
+    if robot_phases is not None:
+        inputs["robot_phases"] = file_record(robot_phases.path)
+    provenance = run_record("retime", config, inputs)
+
+    from tqdm import tqdm
+
+    total_steps, tempo_sum, pad_sum = 0, 0.0, 0
+    episodes = {e.name: e for e in index.episodes}
+    with atomic_output(out_path) as tmp:
+        # A byte copy keeps every object exactly (datasets with their chunking and
+        # compression, attributes, robomimic's mask and env_args) at the cost of `cp`;
+        # the retimed datasets are then added episode by episode.
+        copy_file(robot_path, tmp)
+        with h5py.File(tmp, "r+") as fout:
+            dout = fout["data"]
+            for name in tqdm(index.names, desc="retime", unit="ep", disable=not progress, leave=False):
+                ep, gout = episodes[name], dout[name]
+                for key in RETIME_KEYS:  # re-retiming a retimed file replaces its chunks
+                    if key in gout:
+                        del gout[key]
+                actions = read_actions(fout, robot_path, name)
+                if phase_tempo is not None:
+                    v = step_tempo(ep.boundaries, phase_tempo[name])
+                else:
+                    v = np.full(ep.length, float(factor), dtype=np.float64)
+                chunks, pad = retime_chunks(actions, v, horizon)
+                gout.create_dataset("action_chunks", data=chunks)
+                gout.create_dataset("tempo", data=v)
+                gout.create_dataset("chunk_pad", data=pad)
+                if ep.boundaries is not None and ep.boundaries_from != "file":
+                    gout.attrs["phase_boundaries"] = ep.boundaries
+                total_steps += ep.length
+                tempo_sum += float(v.sum())
+                pad_sum += int(pad.sum())
+            dout.attrs["retime_method"] = method
+            dout.attrs["retime_horizon"] = horizon
+            dout.attrs["retime_factor"] = float(factor) if factor is not None else float("nan")
+            dout.attrs["retime_source"] = str(robot_path)
+            dout.attrs["retime_tempo_table"] = str(tempo_path) if tempo_path else ""
+            dout.attrs["retime_provenance"] = to_json(provenance)
+    return RetimeSummary(
+        path=out_path,
+        method=method,
+        horizon=horizon,
+        episodes=len(index.episodes),
+        steps=total_steps,
+        mean_tempo=tempo_sum / max(total_steps, 1),
+        padded_fraction=pad_sum / max(total_steps * horizon, 1),
+    )
+
+
+def read_provenance(f: h5py.File) -> dict:
+    """The ``retime_provenance`` record of a retimed file (empty when absent)."""
+    raw = f["data"].attrs.get("retime_provenance")
+    return json.loads(raw) if raw is not None else {}

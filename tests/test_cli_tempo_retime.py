@@ -1,0 +1,221 @@
+"""`egospeedup tempo` and `egospeedup retime` end to end, from the command line."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+from egospeedup.episodes import read_robot_index
+from egospeedup.phases import read_phase_table
+from egospeedup.retime import retime_chunks
+from egospeedup.synthetic import make_robot_file
+from egospeedup.tempo import step_tempo
+
+
+def read_tempo_csv(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_tempo_table_matches_equations(tmp_path, robot_file, human_file, cli):
+    out = tmp_path / "tempo.csv"
+    rc, stdout, err = cli("tempo", robot_file, human_file, "-o", out)
+    assert rc == 0, err
+    assert "approach" in stdout and "tempo mean" in stdout
+    rows = read_tempo_csv(out)
+    assert list(rows[0])[:3] == ["demo", "phase", "tempo"]
+    idx = read_robot_index(robot_file)
+    human = read_phase_table(human_file)
+    lh = human.lengths()
+    assert len(rows) == len(idx.names) * 4
+    for row in rows:
+        e = idx.names.index(row["demo"])
+        p = int(row["phase"])
+        b = idx.episodes[e].boundaries
+        lr = b[p + 1] - b[p]
+        expected = max(1.0, float(np.mean(lr / lh[:, p])))
+        assert float(row["tempo"]) == pytest.approx(expected, abs=1e-6)
+        assert int(row["robot_len"]) == lr
+        assert int(row["n_refs"]) == len(human.demos)
+    meta = json.loads((tmp_path / "tempo.csv.json").read_text())
+    assert meta["command"] == "tempo" and meta["config"]["agg"] == "mean"
+    assert meta["inputs"]["human"]["sha256"]
+
+
+def test_tempo_options_median_global_seconds_refs(tmp_path, robot_file, human_file, cli):
+    idx = read_robot_index(robot_file)
+    lh = read_phase_table(human_file).lengths()
+    # global scope: one factor per episode = T_e / mean_m T_m, every phase
+    assert (
+        cli("tempo", robot_file, human_file, "-o", tmp_path / "g.csv", "--scope", "global")[0] == 0
+    )
+    rows = read_tempo_csv(tmp_path / "g.csv")
+    T0 = idx.episodes[0].length
+    expect = max(1.0, T0 / lh.sum(axis=1).mean())
+    assert all(
+        float(r["tempo"]) == pytest.approx(expect, abs=1e-6) for r in rows if r["demo"] == "demo_0"
+    )
+    # seconds: ratios scaled by 20 / 10
+    cli("tempo", robot_file, human_file, "-o", tmp_path / "s.csv", "--time-base", "seconds")
+    cli("tempo", robot_file, human_file, "-o", tmp_path / "m.csv")
+    s, m = read_tempo_csv(tmp_path / "s.csv"), read_tempo_csv(tmp_path / "m.csv")
+    for a, b in zip(s, m):
+        assert float(a["ratio"]) == pytest.approx(2 * float(b["ratio"]), rel=1e-6)
+    # median
+    cli("tempo", robot_file, human_file, "-o", tmp_path / "med.csv", "--agg", "median")
+    row = read_tempo_csv(tmp_path / "med.csv")[0]
+    lr0 = idx.episodes[0].boundaries[1]
+    assert float(row["ratio"]) == pytest.approx(float(np.median(lr0 / lh[:, 0])), abs=1e-6)
+    # refs: reproducible with the seed, different across seeds
+    for name, seed in (("r1", 1), ("r1b", 1), ("r2", 2)):
+        assert (
+            cli(
+                "tempo",
+                robot_file,
+                human_file,
+                "-o",
+                tmp_path / f"{name}.csv",
+                "--refs",
+                3,
+                "--seed",
+                seed,
+            )[0]
+            == 0
+        )
+    r1, r1b, r2 = (
+        json.loads((tmp_path / f"{n}.csv.json").read_text())["config"]["references"]
+        for n in ("r1", "r1b", "r2")
+    )
+    assert r1 == r1b and len(r1) == 3
+    assert (tmp_path / "r1.csv").read_text() == (tmp_path / "r1b.csv").read_text()
+    assert r1 != r2
+
+
+def test_tempo_plot(tmp_path, robot_file, human_file, cli):
+    png = tmp_path / "p.png"
+    rc, _out, err = cli("tempo", robot_file, human_file, "-o", tmp_path / "t.csv", "--plot", png)
+    assert rc == 0, err
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_retime_copies_everything_and_adds_chunks(tmp_path, human_file, cli):
+    src = make_robot_file(
+        tmp_path / "robot.h5", episodes=3, seed=5, image_shape=(8, 8, 3), compression="gzip"
+    )
+    with h5py.File(src, "a") as f:  # robomimic extras must survive
+        f.create_group("mask").create_dataset("train", data=np.array([b"demo_0", b"demo_1"]))
+        f["data"].attrs["env_args"] = json.dumps({"task": "x"})
+    before = src.read_bytes()
+    assert cli("tempo", src, human_file, "-o", tmp_path / "t.csv")[0] == 0
+    rc, out, err = cli(
+        "retime", src, "--tempo", tmp_path / "t.csv", "-o", tmp_path / "r.h5", "-H", 8
+    )
+    assert rc == 0, err
+    assert src.read_bytes() == before  # input untouched
+    tempo_rows = read_tempo_csv(tmp_path / "t.csv")
+    with h5py.File(src) as fi, h5py.File(tmp_path / "r.h5") as fo:
+        assert dict(fo["data"].attrs)["env_args"] == fi["data"].attrs["env_args"]
+        assert list(fo["mask/train"][()]) == list(fi["mask/train"][()])
+        for name in fi["data"]:
+            gi, go = fi["data"][name], fo["data"][name]
+            np.testing.assert_array_equal(
+                gi.attrs["phase_boundaries"], go.attrs["phase_boundaries"]
+            )
+            assert go.attrs["num_samples"] == gi.attrs["num_samples"]
+            for key in ("actions", "obs/joint_pos", "obs/gripper", "obs/agentview_image"):
+                np.testing.assert_array_equal(gi[key][()], go[key][()])
+                assert gi[key].dtype == go[key].dtype
+            img_i, img_o = gi["obs/agentview_image"], go["obs/agentview_image"]
+            assert img_o.chunks == img_i.chunks and img_o.compression == "gzip"
+            a = gi["actions"][()]
+            T = len(a)
+            v_phase = [float(r["tempo"]) for r in tempo_rows if r["demo"] == name]
+            v = step_tempo(gi.attrs["phase_boundaries"], v_phase)
+            np.testing.assert_allclose(go["tempo"][()], v)
+            chunks, pad = retime_chunks(a, v, 8)
+            assert go["action_chunks"].shape == (T, 8, a.shape[1])
+            np.testing.assert_array_equal(go["action_chunks"][()], chunks)
+            np.testing.assert_array_equal(go["chunk_pad"][()], pad)
+        d = fo["data"].attrs
+        assert d["retime_method"] == "egospeedup" and d["retime_horizon"] == 8
+        assert d["retime_source"] == str(src)
+        prov = json.loads(d["retime_provenance"])
+        assert prov["inputs"]["tempo_table"]["sha256"]
+        assert prov["inputs"]["tempo_table"]["made_by"]["config"]["agg"] == "mean"
+    assert "3 episodes" in out
+
+
+def test_retime_factor_and_rerun_on_retimed_file(tmp_path, robot_file, cli):
+    assert cli("retime", robot_file, "--factor", 2, "-o", tmp_path / "g2.h5")[0] == 0
+    assert (
+        cli("retime", tmp_path / "g2.h5", "--factor", 4, "-o", tmp_path / "g4.h5", "-H", 4)[0] == 0
+    )
+    with h5py.File(tmp_path / "g4.h5") as f:
+        g = f["data/demo_0"]
+        a = g["actions"][()]
+        np.testing.assert_array_equal(g["action_chunks"][0, :2], a[[3, 7]])
+        assert g["action_chunks"].shape[1] == 4 and np.all(g["tempo"][()] == 4.0)
+        assert (
+            f["data"].attrs["retime_method"] == "global" and f["data"].attrs["retime_factor"] == 4.0
+        )
+
+
+def test_retime_with_robot_phases_csv(tmp_path, human_file, cli):
+    src = make_robot_file(tmp_path / "nob.h5", episodes=2, seed=1, with_boundaries=False)
+    full = make_robot_file(tmp_path / "withb.h5", episodes=2, seed=1)
+    idx = read_robot_index(full)
+    from egospeedup.phases import write_phase_table
+
+    phases = write_phase_table(tmp_path / "rp.csv", idx.boundaries(), idx.phase_names)
+    rc, _, err = cli("tempo", src, human_file, "-o", tmp_path / "t.csv")
+    assert rc == 1 and "--robot-phases" in err
+    assert cli("tempo", src, human_file, "-o", tmp_path / "t.csv", "--robot-phases", phases)[0] == 0
+    rc, _, err = cli(
+        "retime",
+        src,
+        "--tempo",
+        tmp_path / "t.csv",
+        "-o",
+        tmp_path / "o.h5",
+        "--robot-phases",
+        phases,
+    )
+    assert rc == 0, err
+    with h5py.File(tmp_path / "o.h5") as f:
+        np.testing.assert_array_equal(
+            f["data/demo_0"].attrs["phase_boundaries"], idx.episodes[0].boundaries
+        )
+
+
+def test_same_inputs_same_outputs(tmp_path, robot_file, human_file, cli):
+    for n in ("a", "b"):
+        cli("tempo", robot_file, human_file, "-o", tmp_path / f"{n}.csv")
+        cli("retime", robot_file, "--tempo", tmp_path / f"{n}.csv", "-o", tmp_path / f"{n}.h5")
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+    with h5py.File(tmp_path / "a.h5") as fa, h5py.File(tmp_path / "b.h5") as fb:
+        for name in fa["data"]:
+            np.testing.assert_array_equal(
+                fa["data"][name]["action_chunks"], fb["data"][name]["action_chunks"]
+            )
+
+
+def test_help_reads_and_light_imports(tmp_path, robot_file, human_file):
+    code = (
+        "import sys; from egospeedup.cli import main; "
+        f"rc = main(['tempo', {str(robot_file)!r}, {str(human_file)!r}, '-o', {str(tmp_path / 't.csv')!r}]); "
+        f"rc += main(['retime', {str(robot_file)!r}, '--tempo', {str(tmp_path / 't.csv')!r}, '-o', {str(tmp_path / 'r.h5')!r}]); "
+        "heavy = [m for m in ('torch', 'mujoco') if m in sys.modules]; print('HEAVY', heavy, rc)"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "HEAVY [] 0" in res.stdout
+    for args in ([], ["tempo"], ["retime"]):
+        res = subprocess.run(
+            [sys.executable, "-m", "egospeedup", *args, "--help"], capture_output=True, text=True
+        )
+        assert res.returncode == 0 and "Usage" in res.stdout
