@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
+from enum import Enum
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
 from egospeedup import __version__
-from egospeedup.errors import EgoSpeedupError
+from egospeedup.errors import EgoSpeedupError, UsageError
 
 app = typer.Typer(
     name="egospeedup",
@@ -219,6 +220,154 @@ def retime(
         f"H={s.horizon}, mean tempo {s.mean_tempo:.2f}, "
         f"{100 * s.padded_fraction:.1f}% of chunk entries padded past the episode end"
     )
+
+
+class TaskName(str, Enum):
+    """The simulated tasks."""
+
+    block = "block"
+    rope = "rope"
+
+
+@app.command()
+def segment(
+    robot: RobotFile,
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="Phase table to write (CSV).", show_default=False)
+    ],
+    object_key: Annotated[
+        str | None,
+        typer.Option(
+            help="Observation with the object state.  [default: the first obs/*_poses or obs/*_keypoints]",
+            show_default=False,
+        ),
+    ] = None,
+    threshold: Annotated[
+        float, typer.Option(help="Gripper command above which the gripper counts as closed.")
+    ] = 0.5,
+    tolerance: Annotated[
+        float, typer.Option(help="Object displacement (m) that marks the onset of manipulation.")
+    ] = 0.01,
+) -> None:
+    """Segment robot episodes into approach, grasp, manipulate, release.
+
+    Grasp and release start at the gripper close and open events of the actions (last
+    dimension); manipulation starts at the onset of object motion in the observations.
+    Writes the phase table CSV that `tempo --robot-phases` reads.
+
+    Example: egospeedup segment data/block/robot.h5 -o phases.csv
+    """
+    from egospeedup.segment import segment_to_csv
+
+    b = segment_to_csv(
+        robot, output, object_key=object_key, threshold=threshold, tolerance=tolerance
+    )
+    lengths = [list(map(int, (v[1:] - v[:-1]))) for v in b.values()]
+    means = [sum(x[p] for x in lengths) / len(lengths) for p in range(4)]
+    typer.echo(
+        f"wrote {output}: {len(b)} episodes; mean phase lengths (steps) "
+        + ", ".join(
+            f"{n} {m:.1f}" for n, m in zip(("approach", "grasp", "manipulate", "release"), means)
+        )
+    )
+
+
+@app.command()
+def collect(
+    task: Annotated[TaskName, typer.Option(help="Which task to demonstrate.")],
+    output: Annotated[
+        Path,
+        typer.Option(
+            "-o", "--output", help="Folder for robot.h5 and human.csv.", show_default=False
+        ),
+    ],
+    robot_demos: Annotated[
+        int, typer.Option(min=1, max=10_000, help="Successful robot demonstrations to keep.")
+    ] = 80,
+    human_demos: Annotated[
+        int, typer.Option(min=1, max=10_000, help="Successful human demonstrations to keep.")
+    ] = 40,
+    seed: Annotated[
+        int, typer.Option(min=0, max=2**31 - 1, help="Seed of the demonstration configurations.")
+    ] = 0,
+) -> None:
+    """Record robot (teleoperation-like, 10 Hz) and human (20 Hz) demonstrations in the simulation.
+
+    Writes OUTPUT/robot.h5 (robomimic layout, with phase_boundaries from `segment`, states
+    for replay, train/valid masks) and OUTPUT/human.csv (human phase boundaries).
+
+    Example: egospeedup collect --task block --robot-demos 80 --human-demos 40 --seed 0 -o data/block
+    """
+    from egospeedup.sim.collect import collect as run_collect
+
+    s = run_collect(
+        task.value, robot_demos, human_demos, seed, output, progress=sys.stderr.isatty()
+    )
+    typer.echo(
+        f"wrote {s.robot_path} ({s.robot_kept} robot demos, {s.robot_steps} steps; "
+        f"{s.robot_kept}/{s.robot_attempts} attempts kept) and {s.human_path} "
+        f"({s.human_kept}/{s.human_attempts} human attempts kept)"
+    )
+
+
+@app.command("eval")
+def eval_(
+    task: Annotated[TaskName, typer.Option(help="The simulated task.")],
+    replay: Annotated[
+        Path | None,
+        typer.Option(
+            help="Replay a retimed HDF5 open-loop (no policy): checks that a tempo is executable.",
+            show_default=False,
+        ),
+    ] = None,
+    output: Annotated[
+        Path | None,
+        typer.Option(
+            "-o", "--output", help="Report folder (writes eval.json).", show_default=False
+        ),
+    ] = None,
+    episodes: Annotated[
+        int | None,
+        typer.Option(
+            min=1, help="Replay only the first N episodes.  [default: all]", show_default=False
+        ),
+    ] = None,
+) -> None:
+    """Evaluate in the MuJoCo UR5e simulation: success rate and execution time.
+
+    With --replay, each episode of a retimed file restarts from its recorded initial
+    state and advances by its tempo: the arm is sent a(s + v(s) - 1) each control step.
+
+    Example: egospeedup eval --task block --replay retimed.h5 -o report
+    """
+    from egospeedup.display import format_table
+    from egospeedup.evaluate import replay_file
+
+    if replay is None:
+        raise UsageError(
+            "give --replay RETIMED.h5 (closed-loop policy evaluation is not available yet)"
+        )
+    report = replay_file(replay, task.value, output, limit=episodes, progress=sys.stderr.isatty())
+    s = report["summary"]
+    fmt = lambda x: "-" if x is None else f"{x:.2f}"  # noqa: E731
+    rows = [
+        [
+            replay.name,
+            f"{s['successes']}/{s['trials']} ({100 * s['success_rate']:.0f}%)",
+            fmt(s["mean_time"]),
+            fmt(s["median_time"]),
+            *[str(v) for v in s["failures"].values()],
+        ]
+    ]
+    typer.echo(
+        format_table(
+            ["run", "succ.", "mean (s)", "med. (s)", *s["failures"]],
+            rows,
+            f"{task.value}: open-loop replay",
+        )
+    )
+    if output is not None:
+        typer.echo(f"wrote {output / 'eval.json'}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -199,3 +199,87 @@ def write_phase_table(
             for p in range(len(b) - 1):
                 w.writerow([demo, phase_names[p] if phase_names else p, b[p], b[p + 1]])
     return path
+
+
+# --------------------------------------------------------------------------------------
+# Segmentation of recorded episodes into the shared phase schema
+# --------------------------------------------------------------------------------------
+
+#: Default threshold on the gripper command: above it counts as closed.
+GRIP_THRESHOLD = 0.5
+#: Default object displacement (m) from its pose at the grasp that marks the onset of
+#: manipulation.
+MOTION_TOLERANCE = 0.01
+
+
+class SegmentationError(ValueError):
+    """The events needed for the 4-phase schema were not found (message says which)."""
+
+
+def object_points(key: str, values: np.ndarray) -> np.ndarray:
+    """(T, K, 3) object points from an observation: ``*_poses`` (T, 7K: pos + quat per
+    object) or ``*_keypoints`` / ``*_pos`` (T, 3K)."""
+    v = np.asarray(values, dtype=np.float64)
+    v = v.reshape(v.shape[0], -1)
+    if key.endswith("_poses"):
+        if v.shape[1] % 7:
+            raise SegmentationError(
+                f"{key} has {v.shape[1]} values per step; expected 7 per object"
+            )
+        return v.reshape(v.shape[0], -1, 7)[:, :, :3]
+    if v.shape[1] % 3:
+        raise SegmentationError(f"{key} has {v.shape[1]} values per step; expected 3 per point")
+    return v.reshape(v.shape[0], -1, 3)
+
+
+def segment_events(
+    grip: np.ndarray,
+    points: np.ndarray,
+    threshold: float = GRIP_THRESHOLD,
+    tolerance: float = MOTION_TOLERANCE,
+) -> np.ndarray:
+    """Phase boundaries (approach, grasp, manipulate, release) from recorded signals.
+
+    As in the paper (Sec. V-A): the grasp starts at the gripper *close* event (the first
+    step whose command exceeds ``threshold``), manipulation at the *onset of object
+    motion* (the first later step at which some object point has moved more than
+    ``tolerance`` from where it was at the close event), and the release at the gripper
+    *open* event (the first step after the close whose command is back at or below the
+    threshold).
+
+    Args:
+        grip: (T,) gripper command per step (0 open, 1 closed).
+        points: (T, K, 3) object points per step.
+        threshold: command level separating open from closed.
+        tolerance: displacement in metres that counts as object motion.
+
+    Returns:
+        (5,) int64 boundaries ``[0, close, onset, open, T]``.
+
+    Raises:
+        SegmentationError: an event is missing or the phases would be empty.
+    """
+    g = np.asarray(grip, dtype=np.float64).reshape(-1)
+    T = g.shape[0]
+    closed = g > threshold
+    if not closed.any():
+        raise SegmentationError("the gripper never closes (no grasp event)")
+    close = int(np.argmax(closed))
+    if close == 0:
+        raise SegmentationError("the gripper is closed from the first step (no approach)")
+    reopen = np.nonzero(~closed[close:])[0]
+    if reopen.size == 0:
+        raise SegmentationError("the gripper never opens again (no release event)")
+    open_ = close + int(reopen[0])
+    pts = np.asarray(points, dtype=np.float64)
+    moved = np.linalg.norm(pts[close + 1 : open_] - pts[close], axis=-1).max(axis=-1) > tolerance
+    if not moved.any():
+        raise SegmentationError(
+            f"no object point moves more than {tolerance} m between the grasp and the release"
+        )
+    onset = close + 1 + int(np.argmax(moved))
+    if not (0 < close < onset < open_ < T):
+        raise SegmentationError(
+            f"events out of order: close {close}, onset {onset}, open {open_}, T {T}"
+        )
+    return np.array([0, close, onset, open_, T], dtype=np.int64)

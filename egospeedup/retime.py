@@ -205,7 +205,9 @@ def retime_file(
         copy_file(robot_path, tmp)
         with h5py.File(tmp, "r+") as fout:
             dout = fout["data"]
-            for name in tqdm(index.names, desc="retime", unit="ep", disable=not progress, leave=False):
+            for name in tqdm(
+                index.names, desc="retime", unit="ep", disable=not progress, leave=False
+            ):
                 ep, gout = episodes[name], dout[name]
                 for key in RETIME_KEYS:  # re-retiming a retimed file replaces its chunks
                     if key in gout:
