@@ -252,8 +252,8 @@ class BlockMonitor:
 
 
 # ------------------------------------------------------------------------------- Rope
-ROPE_SEGMENTS = 20
-ROPE_SEG_LEN = 0.024
+ROPE_SEGMENTS = 16
+ROPE_SEG_LEN = 0.03
 ROPE_RADIUS = 0.008
 ROPE_LENGTH = ROPE_SEGMENTS * ROPE_SEG_LEN
 STRAIGHT_FRACTION = 0.85

@@ -1,0 +1,75 @@
+"""Segmentation of recorded episodes into the 4-phase schema (pure numpy)."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+
+from egospeedup.phases import SegmentationError, object_points, read_phase_table, segment_events
+from egospeedup.segment import segment_file
+
+
+def signals(T=20, close=5, lift=9, open_=15):
+    grip = np.zeros(T)
+    grip[close:open_] = 1.0
+    pts = np.zeros((T, 2, 3))
+    pts[lift:open_, 0, 2] = np.linspace(0.02, 0.1, open_ - lift)
+    pts[open_:, 0, 2] = 0.1
+    return grip, pts
+
+
+def test_hand_computed_boundaries():
+    grip, pts = signals()
+    np.testing.assert_array_equal(segment_events(grip, pts), [0, 5, 9, 15, 20])
+
+
+def test_small_motion_below_tolerance_is_not_onset():
+    grip, pts = signals()
+    pts[6, 1, 0] = 0.005  # a 5 mm nudge while closing
+    np.testing.assert_array_equal(segment_events(grip, pts, tolerance=0.01), [0, 5, 9, 15, 20])
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (lambda g, p: g.__setitem__(slice(None), 0.0), "never closes"),
+        (lambda g, p: g.__setitem__(slice(0, 15), 1.0), "closed from the first step"),
+        (lambda g, p: g.__setitem__(slice(5, None), 1.0), "never opens"),
+        (lambda g, p: p.__setitem__(slice(None), 0.0), "no object point moves"),
+    ],
+)
+def test_missing_events(edit, match):
+    grip, pts = signals()
+    edit(grip, pts)
+    with pytest.raises(SegmentationError, match=match):
+        segment_events(grip, pts)
+
+
+def test_object_points_layouts():
+    poses = np.arange(2 * 14, dtype=float).reshape(2, 14)  # 2 objects: pos + quat each
+    np.testing.assert_array_equal(object_points("block_poses", poses)[0], [[0, 1, 2], [7, 8, 9]])
+    assert object_points("rope_keypoints", np.zeros((3, 9))).shape == (3, 3, 3)
+    with pytest.raises(SegmentationError):
+        object_points("block_poses", np.zeros((2, 8)))
+
+
+def test_segment_file_and_cli(tmp_path, cli):
+    grip, pts = signals()
+    path = tmp_path / "r.h5"
+    with h5py.File(path, "w") as f:
+        for name in ("demo_0", "demo_1"):
+            g = f.create_group(f"data/{name}")
+            g.create_dataset("actions", data=np.concatenate([np.zeros((20, 6)), grip[:, None]], axis=1))
+            g.create_dataset("obs/block_poses", data=np.concatenate([pts.reshape(20, 2, 3), np.zeros((20, 2, 4))], axis=2).reshape(20, 14))
+    assert segment_file(path)["demo_1"].tolist() == [0, 5, 9, 15, 20]
+    rc, out, err = cli("segment", path, "-o", tmp_path / "p.csv")
+    assert rc == 0, err
+    t = read_phase_table(tmp_path / "p.csv")
+    assert t.phase_names == ("approach", "grasp", "manipulate", "release")
+    assert t.boundaries["demo_0"].tolist() == [0, 5, 9, 15, 20]
+    # an episode that cannot be segmented is named
+    with h5py.File(path, "a") as f:
+        f["data/demo_1/actions"][:, 6] = 0.0
+    rc, _, err = cli("segment", path, "-o", tmp_path / "q.csv")
+    assert rc == 1 and "demo_1" in err and "never closes" in err and not (tmp_path / "q.csv").exists()

@@ -1,0 +1,160 @@
+"""The MuJoCo simulation: reset / step / no NaN per task, success and every failure kind."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from egospeedup.sim import constants as C
+from egospeedup.sim.collect import eval_configs
+from egospeedup.sim.demos import HandEnv, fitts_time, min_jerk, run_human_demo, run_robot_demo
+from egospeedup.sim.env import UR5eEnv
+from egospeedup.sim.ik import TcpIK
+from egospeedup.sim.tasks import make_task
+
+TASKS = ("block", "rope")
+
+
+@pytest.fixture(scope="module", params=TASKS)
+def env(request):
+    return UR5eEnv(request.param)
+
+
+def test_reset_step_no_nan(env):
+    obs = env.reset(eval_configs(env.task.name, 1)[0])
+    assert env.sim_dt == C.SIM_DT and env.ctrl_dt == C.CTRL_DT and env.n_substeps == 50
+    assert obs["joint_pos"].shape == (6,) and obs["gripper"].shape == (1,)
+    rng = np.random.default_rng(0)
+    q = obs["joint_pos"]
+    for _ in range(20):
+        obs = env.step(np.concatenate([q + rng.normal(0, 0.05, 6), [rng.uniform()]]))
+        assert not env.has_nan()
+        assert all(np.isfinite(v).all() for v in obs.values())
+
+
+def test_servo_tracks_and_caps_joint_speed(env):
+    env.reset(eval_configs(env.task.name, 1)[0])
+    q0 = env.arm_qpos_now()
+    target = q0 + np.array([1.0, 0, 0, 0, 0, 0])  # 1 rad away: needs >= 1/pi s at the cap
+    qs = []
+    for _ in range(6):
+        env.step(np.concatenate([target, [0.0]]))
+        qs.append(env.arm_qpos_now()[0])
+    steps = np.diff([q0[0], *qs])
+    assert np.all(np.abs(steps) <= C.JOINT_SPEED_LIMIT * C.CTRL_DT * 1.05)  # the UR5e's pi rad/s
+    assert abs(qs[-1] - target[0]) < 2e-3  # and it gets there, tightly
+
+
+def test_state_round_trip(env):
+    env.reset(eval_configs(env.task.name, 2)[1])
+    s = env.get_state()
+    a = np.concatenate([env.arm_qpos_now() + 0.05, [1.0]])
+    o1 = env.step(a)
+    env.set_state(s)
+    o2 = env.step(a)
+    for k in o1:
+        np.testing.assert_array_equal(o1[k], o2[k])
+    with pytest.raises(ValueError, match="values"):
+        env.set_state(s[:-1])
+
+
+def test_ik_reaches_target(env):
+    ik = TcpIK(env.model, env.arm_qpos, env.arm_dof, env.tcp_site)
+    q, err = ik.solve(np.array([-0.15, 0.5, 0.05]), 0.3, np.array(C.HOME_QPOS))
+    assert err < 1e-3
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_robot_demo_succeeds_and_segments(task):
+    env = UR5eEnv(task)
+    rng = np.random.default_rng(3)
+    ep = run_robot_demo(env, env.task.sample_config(rng), rng)
+    assert ep.success and ep.failure is None
+    assert ep.actions.shape[1] == C.ACTION_DIM and len(ep.states) == len(ep.actions)
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_gripper_never_closing_fails_at_the_grasp(task):
+    env = UR5eEnv(task)
+    rng = np.random.default_rng(3)
+    ep = run_robot_demo(env, env.task.sample_config(rng), rng)
+    env.set_state(ep.states[0])
+    mon = env.task.monitor(env.data)
+    for a in ep.actions:
+        env.step(np.concatenate([a[:6], [0.0]]))
+        mon.update()
+    assert mon.outcome() == (False, {"block": "picking", "rope": "grasping"}[task])
+
+
+def test_rope_held_but_not_dragged_fails_straightening():
+    env = UR5eEnv("rope")
+    rng = np.random.default_rng(3)
+    ep = run_robot_demo(env, env.task.sample_config(rng), rng)
+    from egospeedup.phases import object_points, segment_events
+
+    b = segment_events(ep.actions[:, 6], object_points("rope_keypoints", ep.obs["rope_keypoints"]))
+    env.set_state(ep.states[0])
+    mon = env.task.monitor(env.data)
+    hold = ep.actions[b[2] + 5]  # lifted, before the drag
+    for a in [*ep.actions[: b[2] + 5], *[hold] * 10]:
+        env.step(a)
+        mon.update()
+    for _ in range(10):
+        env.step(np.concatenate([hold[:6], [0.0]]))
+        mon.update()
+    assert mon.outcome() == (False, "straightening")
+
+
+def test_block_tower_knocked_off_is_unstable_placement():
+    env = UR5eEnv("block")
+    rng = np.random.default_rng(3)
+    ep = run_robot_demo(env, env.task.sample_config(rng), rng)
+    assert ep.success
+    mon = env.task.monitor(env.data)
+    mon.lifted = True
+    # push the top block off the tower with a lateral velocity and let physics settle it
+    task = env.task
+    _, dof = task.addr["red_2"]
+    env.data.qvel[dof : dof + 3] = [1.0, 0.0, 0.0]
+    for _ in range(15):
+        env.step(np.concatenate([env.arm_qpos_now(), [0.0]]))
+    assert mon.outcome() == (False, "unstable_placement")
+
+
+def test_fast_transport_tips_the_tower():
+    """The physics, not a rule: replaying a demonstration at 16x its tempo topples the tower."""
+    from egospeedup.evaluate import replay_episode
+
+    env = UR5eEnv("block")
+    outcomes = []
+    for i in range(3):
+        rng = np.random.default_rng(i)
+        ep = run_robot_demo(env, env.task.sample_config(rng), rng)
+        rec1 = replay_episode(env, ep.actions, np.ones(len(ep.actions)), ep.states[0], "x")
+        rec16 = replay_episode(env, ep.actions, np.full(len(ep.actions), 16.0), ep.states[0], "x")
+        assert rec1.success
+        outcomes.append(rec16.failure)
+    assert "unstable_placement" in outcomes
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_human_demo_is_fast_and_kinematic(task):
+    hand = HandEnv(task)
+    ok = [run_human_demo(hand, hand.task.sample_config(np.random.default_rng(100 + i))) for i in range(3)]
+    assert any(e.success for e in ok)
+    assert all(len(e.actions) * C.HUMAN_DT < 8.0 for e in ok)
+
+
+def test_timing_models():
+    np.testing.assert_allclose(min_jerk(np.array([0.0, 0.5, 1.0])), [0.0, 0.5, 1.0])
+    # Fitts: halving the target width adds b seconds per bit, roughly
+    assert fitts_time(0.1, 0.005) > fitts_time(0.1, 0.02)
+
+
+def test_eval_configs_are_fixed_and_distinct_from_demos():
+    a, b = eval_configs("block", 5), eval_configs("block", 5)
+    assert a == b
+    demo_cfg = make_task("block").sample_config(np.random.default_rng(np.random.SeedSequence(0).spawn(2)[0].spawn(1)[0]))
+    assert demo_cfg not in a
+    with pytest.raises(KeyError, match="block, rope"):
+        make_task("cube")
