@@ -8,7 +8,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= out/demo
 
-.PHONY: install test test-slow lint format demo bench example-data clean
+.PHONY: install test test-slow lint format demo bench sweep data example-data clean
 
 install: $(STAMP)
 
@@ -36,10 +36,24 @@ demo: install
 	$(BIN)/egospeedup tempo data/example/robot.h5 data/example/human.csv -o $(OUT)/tempo.csv --plot $(OUT)/tempo.png
 	$(BIN)/egospeedup retime data/example/robot.h5 --tempo $(OUT)/tempo.csv -o $(OUT)/retimed.h5
 	$(BIN)/egospeedup retime data/example/robot.h5 --factor 2 -o $(OUT)/global2x.h5
+	@echo "--- the simulated Block task: human tempo vs nominal, replayed open-loop on the UR5e"
+	$(BIN)/egospeedup tempo data/block/robot.h5 data/block/human.csv -o $(OUT)/block_tempo.csv --plot $(OUT)/block_tempo.png
+	$(BIN)/egospeedup retime data/block/robot.h5 --tempo $(OUT)/block_tempo.csv -o $(OUT)/block_egospeedup.h5
+	$(BIN)/egospeedup retime data/block/robot.h5 --factor 1 -o $(OUT)/block_nominal.h5
+	$(BIN)/egospeedup eval --task block --replay $(OUT)/block_nominal.h5 --episodes 10 -o $(OUT)/replay_nominal
+	$(BIN)/egospeedup eval --task block --replay $(OUT)/block_egospeedup.h5 --episodes 10 -o $(OUT)/replay_egospeedup
 	@echo "demo outputs in $(OUT)/"
 
 bench: install
 	$(PY) bench/bench_retime.py
+	$(PY) bench/bench_sim.py
+
+sweep: install
+	$(PY) bench/tempo_sweep.py
+
+data: install
+	$(BIN)/egospeedup collect --task block --robot-demos 80 --human-demos 40 --seed 0 -o data/block
+	$(BIN)/egospeedup collect --task rope --robot-demos 80 --human-demos 40 --seed 0 -o data/rope
 
 example-data: install
 	$(PY) -m egospeedup.synthetic data/example

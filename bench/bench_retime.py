@@ -21,7 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from egospeedup.synthetic import make_robot_file  # noqa: E402
+from egospeedup.synthetic import make_robot_file
 
 
 def timed(cmd: list[str], durable: bool = False) -> tuple[float, float]:
@@ -80,7 +80,9 @@ def main() -> None:
             subprocess.run(["sync"], check=False)
             runs[key].append(timed(cmd, args.durable))
     cp, rt, start = (sorted(runs[k])[len(runs[k]) // 2] for k in ("cp", "retime", "startup"))
-    print(f"dataset: {src.name}, {size_mb:.0f} MB, {args.episodes} episodes, compression {args.compression}")
+    print(
+        f"dataset: {src.name}, {size_mb:.0f} MB, {args.episodes} episodes, compression {args.compression}"
+    )
     print(f"{'command':<22}{'seconds':>9}{'MB/s':>9}{'peak RSS MB':>13}")
     print(f"{'cp':<22}{cp[0]:>9.3f}{size_mb / cp[0]:>9.0f}{cp[1]:>13.0f}")
     print(f"{'egospeedup retime':<22}{rt[0]:>9.3f}{size_mb / rt[0]:>9.0f}{rt[1]:>13.0f}")

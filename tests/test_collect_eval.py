@@ -17,7 +17,24 @@ def collected(tmp_path_factory):
     from egospeedup.cli import main
 
     out = tmp_path_factory.mktemp("rope")
-    assert main(["collect", "--task", "rope", "--robot-demos", "3", "--human-demos", "3", "--seed", "5", "-o", str(out)]) == 0
+    assert (
+        main(
+            [
+                "collect",
+                "--task",
+                "rope",
+                "--robot-demos",
+                "3",
+                "--human-demos",
+                "3",
+                "--seed",
+                "5",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
     return out
 
 
@@ -43,15 +60,36 @@ def test_collect_writes_the_contract(collected):
 
 
 def test_collect_is_reproducible(collected, tmp_path, cli):
-    assert cli("collect", "--task", "rope", "--robot-demos", "1", "--human-demos", "1", "--seed", "5", "-o", tmp_path)[0] == 0
+    assert (
+        cli(
+            "collect",
+            "--task",
+            "rope",
+            "--robot-demos",
+            "1",
+            "--human-demos",
+            "1",
+            "--seed",
+            "5",
+            "-o",
+            tmp_path,
+        )[0]
+        == 0
+    )
     with h5py.File(collected / "robot.h5") as a, h5py.File(tmp_path / "robot.h5") as b:
         np.testing.assert_array_equal(a["data/demo_0/actions"][()], b["data/demo_0/actions"][()])
-    assert (tmp_path / "human.csv").read_text().splitlines()[1:5] == (collected / "human.csv").read_text().splitlines()[1:5]
+    assert (tmp_path / "human.csv").read_text().splitlines()[1:5] == (
+        collected / "human.csv"
+    ).read_text().splitlines()[1:5]
 
 
 def test_replay_at_tempo_one_reproduces_the_demos(collected, tmp_path, cli):
-    assert cli("retime", collected / "robot.h5", "--factor", 1, "-o", tmp_path / "nominal.h5")[0] == 0
-    rc, out, err = cli("eval", "--task", "rope", "--replay", tmp_path / "nominal.h5", "-o", tmp_path / "rep")
+    assert (
+        cli("retime", collected / "robot.h5", "--factor", 1, "-o", tmp_path / "nominal.h5")[0] == 0
+    )
+    rc, out, err = cli(
+        "eval", "--task", "rope", "--replay", tmp_path / "nominal.h5", "-o", tmp_path / "rep"
+    )
     assert rc == 0, err
     report = json.loads((tmp_path / "rep" / "eval.json").read_text())
     assert report["summary"]["successes"] == 3  # the demos succeeded, so must their replay
@@ -93,7 +131,12 @@ def test_bad_input(collected, tmp_path, cli, args, match):
         g = f.create_group("data/demo_0")
         g.create_dataset("actions", data=np.zeros((5, 3)))
         g.create_dataset("action_chunks", data=np.zeros((5, 2, 3)))
-    sub = {"{tmp}": str(tmp_path), "{raw}": str(collected / "robot.h5"), "{bad_dim}": str(bad_dim), "{nominal}": str(nominal)}
+    sub = {
+        "{tmp}": str(tmp_path),
+        "{raw}": str(collected / "robot.h5"),
+        "{bad_dim}": str(bad_dim),
+        "{nominal}": str(nominal),
+    }
     argv = []
     for a in args:
         for k, v in sub.items():

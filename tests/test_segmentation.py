@@ -60,10 +60,17 @@ def test_segment_file_and_cli(tmp_path, cli):
     with h5py.File(path, "w") as f:
         for name in ("demo_0", "demo_1"):
             g = f.create_group(f"data/{name}")
-            g.create_dataset("actions", data=np.concatenate([np.zeros((20, 6)), grip[:, None]], axis=1))
-            g.create_dataset("obs/block_poses", data=np.concatenate([pts.reshape(20, 2, 3), np.zeros((20, 2, 4))], axis=2).reshape(20, 14))
+            g.create_dataset(
+                "actions", data=np.concatenate([np.zeros((20, 6)), grip[:, None]], axis=1)
+            )
+            g.create_dataset(
+                "obs/block_poses",
+                data=np.concatenate([pts.reshape(20, 2, 3), np.zeros((20, 2, 4))], axis=2).reshape(
+                    20, 14
+                ),
+            )
     assert segment_file(path)["demo_1"].tolist() == [0, 5, 9, 15, 20]
-    rc, out, err = cli("segment", path, "-o", tmp_path / "p.csv")
+    rc, _out, err = cli("segment", path, "-o", tmp_path / "p.csv")
     assert rc == 0, err
     t = read_phase_table(tmp_path / "p.csv")
     assert t.phase_names == ("approach", "grasp", "manipulate", "release")
@@ -72,4 +79,6 @@ def test_segment_file_and_cli(tmp_path, cli):
     with h5py.File(path, "a") as f:
         f["data/demo_1/actions"][:, 6] = 0.0
     rc, _, err = cli("segment", path, "-o", tmp_path / "q.csv")
-    assert rc == 1 and "demo_1" in err and "never closes" in err and not (tmp_path / "q.csv").exists()
+    assert (
+        rc == 1 and "demo_1" in err and "never closes" in err and not (tmp_path / "q.csv").exists()
+    )

@@ -60,7 +60,7 @@ def test_state_round_trip(env):
 
 def test_ik_reaches_target(env):
     ik = TcpIK(env.model, env.arm_qpos, env.arm_dof, env.tcp_site)
-    q, err = ik.solve(np.array([-0.15, 0.5, 0.05]), 0.3, np.array(C.HOME_QPOS))
+    _q, err = ik.solve(np.array([-0.15, 0.5, 0.05]), 0.3, np.array(C.HOME_QPOS))
     assert err < 1e-3
 
 
@@ -140,7 +140,10 @@ def test_fast_transport_tips_the_tower():
 @pytest.mark.parametrize("task", TASKS)
 def test_human_demo_is_fast_and_kinematic(task):
     hand = HandEnv(task)
-    ok = [run_human_demo(hand, hand.task.sample_config(np.random.default_rng(100 + i))) for i in range(3)]
+    ok = [
+        run_human_demo(hand, hand.task.sample_config(np.random.default_rng(100 + i)))
+        for i in range(3)
+    ]
     assert any(e.success for e in ok)
     assert all(len(e.actions) * C.HUMAN_DT < 8.0 for e in ok)
 
@@ -154,7 +157,9 @@ def test_timing_models():
 def test_eval_configs_are_fixed_and_distinct_from_demos():
     a, b = eval_configs("block", 5), eval_configs("block", 5)
     assert a == b
-    demo_cfg = make_task("block").sample_config(np.random.default_rng(np.random.SeedSequence(0).spawn(2)[0].spawn(1)[0]))
+    demo_cfg = make_task("block").sample_config(
+        np.random.default_rng(np.random.SeedSequence(0).spawn(2)[0].spawn(1)[0])
+    )
     assert demo_cfg not in a
     with pytest.raises(KeyError, match="block, rope"):
         make_task("cube")
