@@ -310,64 +310,193 @@ def collect(
     )
 
 
+class Device(str, Enum):
+    """Where to train."""
+
+    auto = "auto"
+    cpu = "cpu"
+    cuda = "cuda"
+
+
+@app.command()
+def train(
+    data: Annotated[
+        Path,
+        typer.Argument(
+            help="A retimed file (action_chunks) or a plain robot file (nominal chunks).",
+            show_default=False,
+        ),
+    ],
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="Run directory to write.", show_default=False)
+    ],
+    steps: Annotated[int, typer.Option(min=1, help="Optimiser steps.")] = 12_000,
+    batch_size: Annotated[int, typer.Option(min=1, help="Samples per step (paper: 64).")] = 64,
+    seed: Annotated[
+        int, typer.Option(min=0, help="Seeds split, initialisation, batches and noise.")
+    ] = 0,
+    device: Annotated[Device, typer.Option(help="auto picks cuda when present.")] = Device.auto,
+    obs_keys: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--obs-keys",
+            help="Observation keys (repeat the option).  [default: all 1-D-per-step obs]",
+            show_default=False,
+        ),
+    ] = None,
+    checkpoint_every: Annotated[
+        int, typer.Option(min=1, help="Save a checkpoint every K steps.")
+    ] = 1000,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Continue the run in OUTPUT from its checkpoint.")
+    ] = False,
+) -> None:
+    """Train the flow-matching action-chunk policy (compact ManiFlow) on a robot file.
+
+    Inputs: the last 2 low-dimensional observation steps; output: an action chunk of H
+    actions. Writes config.json, checkpoint.pt (EMA weights, normaliser), train_log.csv
+    and loss.png to OUTPUT. Ctrl-C saves a checkpoint; --resume continues it.
+
+    Example: egospeedup train retimed.h5 -o runs/egospeedup --steps 20000
+    """
+    from egospeedup.policy.config import TrainConfig
+    from egospeedup.policy.train import train as run_train
+
+    cfg = TrainConfig(
+        steps=steps,
+        batch_size=batch_size,
+        seed=seed,
+        device=device.value,
+        obs_keys=list(obs_keys or []),
+        checkpoint_every=checkpoint_every,
+    )
+    r = run_train(data, output, cfg, resume=resume, progress=sys.stderr.isatty())
+    if r.interrupted:
+        typer.echo(
+            f"interrupted at step {r.step}; checkpoint saved in {r.run_dir} (continue with --resume)"
+        )
+        raise typer.Exit(130)
+    val = "-" if r.val_loss is None else f"{r.val_loss:.4f}"
+    typer.echo(
+        f"wrote {r.run_dir}: {r.step} steps, {r.parameters:,} parameters, loss {r.final_loss:.4f}, "
+        f"validation loss {val}, {r.samples_per_s:.0f} samples/s"
+    )
+
+
 @app.command("eval")
 def eval_(
-    task: Annotated[TaskName, typer.Option(help="The simulated task.")],
+    runs: Annotated[
+        list[Path] | None,
+        typer.Argument(
+            help="Run directories from `egospeedup train`; the first is the reference (Nominal).",
+            show_default=False,
+        ),
+    ] = None,
+    task: Annotated[TaskName, typer.Option(help="The simulated task.")] = TaskName.block,
+    trials: Annotated[
+        int, typer.Option(min=1, help="Held-out evaluation configurations per seed.")
+    ] = 20,
+    seeds: Annotated[
+        list[int] | None,
+        typer.Option(
+            "--seeds",
+            help="Policy sampling seeds (repeat the option).  [default: 0]",
+            show_default=False,
+        ),
+    ] = None,
+    workers: Annotated[
+        int, typer.Option(min=1, help="Parallel worker processes (results do not depend on it).")
+    ] = 1,
+    action_steps: Annotated[
+        int,
+        typer.Option(min=1, help="Actions executed from each predicted chunk before re-planning."),
+    ] = 8,
+    flow_steps: Annotated[
+        int | None,
+        typer.Option(
+            min=1, help="Euler steps of the sampler.  [default: the run's, 10]", show_default=False
+        ),
+    ] = None,
     replay: Annotated[
         Path | None,
         typer.Option(
-            help="Replay a retimed HDF5 open-loop (no policy): checks that a tempo is executable.",
+            help="Instead of policies: replay a retimed HDF5 open-loop (is a tempo executable?).",
+            show_default=False,
+        ),
+    ] = None,
+    episodes: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            help="With --replay: only the first N episodes.  [default: all]",
             show_default=False,
         ),
     ] = None,
     output: Annotated[
         Path | None,
         typer.Option(
-            "-o", "--output", help="Report folder (writes eval.json).", show_default=False
-        ),
-    ] = None,
-    episodes: Annotated[
-        int | None,
-        typer.Option(
-            min=1, help="Replay only the first N episodes.  [default: all]", show_default=False
+            "-o", "--output", help="Report folder (eval.json, table.md, plots).", show_default=False
         ),
     ] = None,
 ) -> None:
-    """Evaluate in the MuJoCo UR5e simulation: success rate and execution time.
+    """Evaluate in the MuJoCo UR5e simulation: success rate, execution time, speedup.
 
-    With --replay, each episode of a retimed file restarts from its recorded initial
-    state and advances by its tempo: the arm is sent a(s + v(s) - 1) each control step.
+    Policies run closed-loop at 10 Hz on the task's held-out configurations (the same for
+    every run, so trials pair up): predict a chunk from the last 2 observations, execute
+    its first --action-steps actions, re-plan, until success or the time limit. With
+    --replay, a retimed file is replayed open-loop instead: the arm is sent
+    a(s + v(s) - 1) each control step.
 
-    Example: egospeedup eval --task block --replay retimed.h5 -o report
+    Example: egospeedup eval runs/nominal runs/egospeedup --task block --trials 20 -o report
     """
     from egospeedup.display import format_table
-    from egospeedup.evaluate import replay_file
+    from egospeedup.evaluate import evaluate_runs, replay_file
 
-    if replay is None:
-        raise UsageError(
-            "give --replay RETIMED.h5 (closed-loop policy evaluation is not available yet)"
-        )
-    report = replay_file(replay, task.value, output, limit=episodes, progress=sys.stderr.isatty())
-    s = report["summary"]
     fmt = lambda x: "-" if x is None else f"{x:.2f}"  # noqa: E731
-    rows = [
-        [
-            replay.name,
-            f"{s['successes']}/{s['trials']} ({100 * s['success_rate']:.0f}%)",
-            fmt(s["mean_time"]),
-            fmt(s["median_time"]),
-            *[str(v) for v in s["failures"].values()],
-        ]
-    ]
-    typer.echo(
-        format_table(
-            ["run", "succ.", "mean (s)", "med. (s)", *s["failures"]],
-            rows,
-            f"{task.value}: open-loop replay",
+    if replay is not None:
+        if runs:
+            raise UsageError("give either RUN_DIRs or --replay, not both")
+        report = replay_file(
+            replay, task.value, output, limit=episodes, progress=sys.stderr.isatty()
         )
-    )
+        s = report["summary"]
+        rows = [
+            [
+                replay.name,
+                f"{s['successes']}/{s['trials']} ({100 * s['success_rate']:.0f}%)",
+                fmt(s["mean_time"]),
+                fmt(s["median_time"]),
+                *[str(v) for v in s["failures"].values()],
+            ]
+        ]
+        typer.echo(
+            format_table(
+                ["run", "succ.", "mean (s)", "med. (s)", *s["failures"]],
+                rows,
+                f"{task.value}: open-loop replay",
+            )
+        )
+    else:
+        if not runs:
+            raise UsageError("give one or more RUN_DIRs (or --replay RETIMED.h5)")
+        report = evaluate_runs(
+            runs,
+            task.value,
+            output,
+            trials=trials,
+            seeds=seeds,
+            workers=workers,
+            action_steps=action_steps,
+            flow_steps=flow_steps,
+            progress=sys.stderr.isatty(),
+        )
+        typer.echo(report["table"])
     if output is not None:
-        typer.echo(f"wrote {output / 'eval.json'}")
+        typer.echo(
+            f"wrote {output}/ (eval.json"
+            + ("" if replay is not None else ", table.md, success_time.png, failures.png")
+            + ")"
+        )
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -185,3 +185,385 @@ def replay_file(
         with atomic_output(out) as tmp:
             tmp.write_text(to_json(report) + "\n", encoding="utf-8")
     return report
+
+
+# --------------------------------------------------------------------------------------
+# Closed-loop evaluation of trained policies
+# --------------------------------------------------------------------------------------
+
+CONFIRM_S = 0.5
+"""A success must hold this long (simulated seconds) to count; its time is when it began."""
+
+
+@dataclass
+class ClosedLoopTrial:
+    """One closed-loop trial of one run on one evaluation configuration and seed."""
+
+    run: int
+    config: int
+    seed: int
+    success: bool
+    time: float | None
+    failure: str | None
+    steps: int
+    inference_s: float
+    physics_s: float
+
+
+def paired_t_test(a: list[float], b: list[float]) -> dict:
+    """Two-sided paired t-test of ``a - b`` (the paper's significance test).
+
+    Returns ``{"n", "mean_diff", "t", "p"}``; ``t`` and ``p`` are None with fewer than 2
+    pairs, and p = 1 when every difference is zero.
+    """
+    d = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
+    n = int(d.size)
+    if n < 2:
+        return {"n": n, "mean_diff": float(d.mean()) if n else None, "t": None, "p": None}
+    sd = float(d.std(ddof=1))
+    if sd == 0.0:
+        return {
+            "n": n,
+            "mean_diff": float(d.mean()),
+            "t": 0.0 if d.mean() == 0 else float("inf"),
+            "p": 1.0 if d.mean() == 0 else 0.0,
+        }
+    from scipy.stats import t as student_t
+
+    t = float(d.mean() / (sd / np.sqrt(n)))
+    return {
+        "n": n,
+        "mean_diff": float(d.mean()),
+        "t": t,
+        "p": float(2.0 * student_t.sf(abs(t), n - 1)),
+    }
+
+
+_WORKER: dict = {}
+
+
+def _worker_init(task: str, run_dirs: list[str], flow_steps: int | None) -> None:
+    import torch
+
+    from egospeedup.policy.policy import Policy
+    from egospeedup.sim.env import UR5eEnv
+
+    torch.set_num_threads(1)
+    _WORKER["env"] = UR5eEnv(task)
+    _WORKER["policies"] = [Policy(r, flow_steps=flow_steps) for r in run_dirs]
+
+
+def _run_trial(spec: tuple[int, int, int, dict, int]) -> ClosedLoopTrial:
+    import time as _time
+    from collections import deque
+
+    run, ci, seed, config, action_steps = spec
+    env, policy = _WORKER["env"], _WORKER["policies"][run]
+    policy.generator.manual_seed(seed * 1_000_003 + ci)
+    obs = env.reset_to(config)
+    hist = deque([obs] * policy.obs_steps, maxlen=policy.obs_steps)
+    monitor = env.task.monitor(env.data)
+    limit = round(env.task.time_limit / env.ctrl_dt)
+    confirm = round(CONFIRM_S / env.ctrl_dt)
+    k, first, held, t_inf, t_phys = 0, None, 0, 0.0, 0.0
+    done = False
+    while k < limit and not done:
+        t0 = _time.perf_counter()
+        chunk = policy.predict(list(hist))
+        t1 = _time.perf_counter()
+        t_inf += t1 - t0
+        for a in chunk[:action_steps]:
+            obs = env.step(a)
+            hist.append(obs)
+            monitor.update()
+            k += 1
+            if env.has_nan():
+                done = True
+                break
+            if monitor.success():
+                first = k if first is None else first
+                held += 1
+                if held >= confirm:
+                    done = True
+                    break
+            else:
+                first, held = None, 0
+            if k >= limit:
+                break
+        t_phys += _time.perf_counter() - t1
+    success, failure = monitor.outcome()
+    success = success and first is not None and held >= confirm
+    if not success and failure is None:
+        failure = "timeout"
+    return ClosedLoopTrial(
+        run,
+        ci,
+        seed,
+        bool(success),
+        round(first * env.ctrl_dt, 4) if success else None,
+        None if success else failure,
+        k,
+        t_inf,
+        t_phys,
+    )
+
+
+def check_run_for_task(run_dir: Path, task: str) -> None:
+    """A run's observation keys and action size must fit the task's environment."""
+    import json as _json
+
+    from egospeedup.policy.train import CHECKPOINT
+    from egospeedup.sim import constants as C
+    from egospeedup.sim.tasks import TASKS
+
+    cfg_path = run_dir / "config.json"
+    if not (run_dir / CHECKPOINT).is_file() or not cfg_path.is_file():
+        raise InputError(
+            run_dir,
+            "",
+            f"has no {CHECKPOINT} and config.json; expected a run directory from `egospeedup train`",
+        )
+    model = _json.loads(cfg_path.read_text())["model"]
+    if model["action_dim"] != C.ACTION_DIM:
+        raise InputError(
+            run_dir,
+            "",
+            f"the policy outputs {model['action_dim']} actions; the UR5e takes {C.ACTION_DIM}",
+        )
+    obs_keys = {
+        "block": {"joint_pos", "gripper", "block_poses", "tray_pos"},
+        "rope": {"joint_pos", "gripper", "rope_keypoints"},
+    }[task]
+    missing = [k for k in model["obs_keys"] if k not in obs_keys]
+    if missing:
+        raise InputError(
+            run_dir,
+            "",
+            f"the policy reads observation(s) {', '.join(missing)} that the {task} task does not provide "
+            f"(it provides {', '.join(sorted(obs_keys))}); was it trained on another task?",
+        )
+    if task not in TASKS:
+        raise UsageError(f"unknown task {task!r}; expected one of {', '.join(TASKS)}")
+
+
+def run_label(run_dir: Path) -> str:
+    return run_dir.name or str(run_dir)
+
+
+def aggregate(
+    trials: list[ClosedLoopTrial], n_runs: int, failure_kinds: tuple[str, ...]
+) -> list[dict]:
+    """Per run: success, mean/median successful time, speedup and paired tests vs run 0."""
+    by_run = [[t for t in trials if t.run == r] for r in range(n_runs)]
+    key = lambda t: (t.config, t.seed)  # noqa: E731
+    ref = {key(t): t for t in by_run[0]}
+    out = []
+    for r, ts in enumerate(by_run):
+        times = [t.time for t in ts if t.success]
+        fails = {k: 0 for k in failure_kinds}
+        for t in ts:
+            if not t.success:
+                fails[t.failure or "unknown"] = fails.get(t.failure or "unknown", 0) + 1
+        agg = {
+            "trials": len(ts),
+            "successes": sum(t.success for t in ts),
+            "success_rate": sum(t.success for t in ts) / max(len(ts), 1),
+            "mean_time": statistics.fmean(times) if times else None,
+            "median_time": statistics.median(times) if times else None,
+            "failures": fails,
+        }
+        ref_mean = out[0]["mean_time"] if out else agg["mean_time"]
+        agg["speedup"] = (ref_mean / agg["mean_time"]) if ref_mean and agg["mean_time"] else None
+        if r > 0:
+            pairs = [(t, ref[key(t)]) for t in ts if key(t) in ref]
+            agg["t_test_success"] = paired_t_test(
+                [float(a.success) for a, _ in pairs], [float(b.success) for _, b in pairs]
+            )
+            both = [(a, b) for a, b in pairs if a.success and b.success]
+            agg["t_test_time"] = paired_t_test([a.time for a, _ in both], [b.time for _, b in both])
+        inf = sum(t.inference_s for t in ts)
+        phys = sum(t.physics_s for t in ts)
+        agg["inference_fraction"] = inf / max(inf + phys, 1e-12)
+        out.append(agg)
+    return out
+
+
+def format_report(labels: list[str], aggs: list[dict], task: str, alpha: float = 0.05) -> str:
+    """The Table-I style markdown table; * marks p < alpha against the first run."""
+    from egospeedup.display import format_table
+
+    def fmt(x: float | None, spec: str = ".2f") -> str:
+        return "-" if x is None else format(x, spec)
+
+    def star(a: dict, key: str) -> str:
+        p = (a.get(key) or {}).get("p")
+        return "*" if p is not None and p < alpha else ""
+
+    kinds = list(aggs[0]["failures"])
+    rows = []
+    for name, a in zip(labels, aggs):
+        rows.append(
+            [
+                name,
+                f"{a['successes']}/{a['trials']} ({100 * a['success_rate']:.0f}%){star(a, 't_test_success')}",
+                fmt(a["mean_time"]) + star(a, "t_test_time"),
+                fmt(a["median_time"]),
+                "-" if a["speedup"] is None else f"{a['speedup']:.2f}x",
+                *[str(a["failures"].get(k, 0)) for k in kinds],
+            ]
+        )
+    return format_table(
+        ["run", "succ.", "mean (s)", "med. (s)", "speedup", *kinds],
+        rows,
+        f"{task}: closed-loop evaluation (* p < {alpha} vs {labels[0]}, paired t-test)",
+    )
+
+
+def evaluate_runs(
+    run_dirs: list[str | Path],
+    task: str,
+    out_dir: str | Path | None = None,
+    *,
+    trials: int = 20,
+    seeds: list[int] | None = None,
+    workers: int = 1,
+    action_steps: int = 8,
+    flow_steps: int | None = None,
+    progress: bool = False,
+) -> dict:
+    """Closed-loop evaluation of trained runs on the task's held-out configurations.
+
+    Trials are ``trials`` configurations x ``seeds`` (the policy's sampling seeds), the
+    same for every run, so trials pair up. The first run is the reference for speedup and
+    the paired t-tests. Results do not depend on ``workers``.
+    """
+    import hashlib
+    import multiprocessing as mp
+
+    from tqdm import tqdm
+
+    from egospeedup.sim.collect import eval_configs
+    from egospeedup.sim.env import UR5eEnv
+    from egospeedup.sim.tasks import TASKS
+
+    if task not in TASKS:
+        raise UsageError(f"unknown task {task!r}; expected one of {', '.join(TASKS)}")
+    if trials < 1:
+        raise UsageError(f"--trials must be >= 1, got {trials}")
+    if workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {workers}")
+    if action_steps < 1:
+        raise UsageError(f"--action-steps must be >= 1, got {action_steps}")
+    seeds = list(seeds) if seeds else [0]
+    run_paths = [Path(r) for r in run_dirs]
+    if not run_paths:
+        raise UsageError("give at least one RUN_DIR")
+    env = UR5eEnv(task)
+    env_dims = {
+        k: int(np.asarray(v).size) for k, v in env.reset_to(eval_configs(task, 1)[0]).items()
+    }
+    for r in run_paths:
+        check_run_for_task(r, task)
+        model = json.loads((r / "config.json").read_text())["model"]
+        for k, dim in zip(model["obs_keys"], model["obs_dims"]):
+            if env_dims.get(k) != dim:
+                raise InputError(
+                    r,
+                    "",
+                    f"the policy expects obs/{k} of size {dim}; the {task} task gives {env_dims.get(k)}",
+                )
+        if model["horizon"] < action_steps:
+            raise UsageError(
+                f"--action-steps {action_steps} exceeds the policy horizon {model['horizon']} of {r}"
+            )
+    configs = eval_configs(task, trials)
+    specs = [
+        (r, ci, s, configs[ci], action_steps)
+        for r in range(len(run_paths))
+        for ci in range(trials)
+        for s in seeds
+    ]
+    args = (task, [str(r) for r in run_paths], flow_steps)
+    results: list[ClosedLoopTrial] = []
+    bar = tqdm(total=len(specs), desc=f"eval {task}", unit="trial", disable=not progress)
+    if workers == 1:
+        _worker_init(*args)
+        for spec in specs:
+            results.append(_run_trial(spec))
+            bar.update(1)
+    else:
+        ctx = mp.get_context("spawn")
+        with ctx.Pool(workers, initializer=_worker_init, initargs=args) as pool:
+            for res in pool.imap(_run_trial, specs, chunksize=1):
+                results.append(res)
+                bar.update(1)
+    bar.close()
+    labels = [run_label(r) for r in run_paths]
+    if len(set(labels)) < len(labels):
+        labels = [str(r) for r in run_paths]
+    aggs = aggregate(results, len(run_paths), env.task.failure_kinds)
+    table = format_report(labels, aggs, task)
+    report = {
+        "provenance": run_record(
+            "eval",
+            {
+                "task": task,
+                "trials": trials,
+                "seeds": seeds,
+                "action_steps": action_steps,
+                "flow_steps": flow_steps,
+                "confirm_s": CONFIRM_S,
+                "time_limit_s": env.task.time_limit,
+                "workers": workers,
+            },
+            {
+                label: {
+                    "run_dir": str(r),
+                    "checkpoint_sha256": hashlib.sha256(
+                        (r / "checkpoint.pt").read_bytes()
+                    ).hexdigest(),
+                }
+                for label, r in zip(labels, run_paths)
+            },
+        ),
+        "runs": [{"label": label, **agg} for label, agg in zip(labels, aggs)],
+        "trials": [{**asdict(t), "run": labels[t.run]} for t in results],
+        "table": table,
+    }
+    if out_dir is not None:
+        out = Path(out_dir)
+        with atomic_output(out / "eval.json") as tmp:
+            tmp.write_text(to_json(report) + "\n", encoding="utf-8")
+        with atomic_output(out / "table.md") as tmp:
+            tmp.write_text(_markdown(labels, aggs, task), encoding="utf-8")
+        from egospeedup.plots import plot_eval
+
+        plot_eval(out, labels, aggs, task)
+    return report
+
+
+def _markdown(labels: list[str], aggs: list[dict], task: str) -> str:
+    kinds = list(aggs[0]["failures"])
+    lines = [
+        f"# {task}: closed-loop evaluation",
+        "",
+        "| run | succ. | mean (s) | med. (s) | speedup | " + " | ".join(kinds) + " |",
+        "| --- | --- | --- | --- | --- | " + " | ".join("---" for _ in kinds) + " |",
+    ]
+
+    def f(x: float | None) -> str:
+        return "-" if x is None else f"{x:.2f}"
+
+    def star(a: dict, key: str) -> str:
+        p = (a.get(key) or {}).get("p")
+        return "\\*" if p is not None and p < 0.05 else ""
+
+    for name, a in zip(labels, aggs):
+        speed = "-" if a["speedup"] is None else f"{a['speedup']:.2f}x"
+        fails = " | ".join(str(a["failures"].get(k, 0)) for k in kinds)
+        lines.append(
+            f"| {name} | {a['successes']}/{a['trials']} ({100 * a['success_rate']:.0f}%){star(a, 't_test_success')} | "
+            f"{f(a['mean_time'])}{star(a, 't_test_time')} | {f(a['median_time'])} | {speed} | {fails} |"
+        )
+    lines += ["", f"\\* p < 0.05 against {labels[0]} (two-sided paired t-test over paired trials)."]
+    return "\n".join(lines) + "\n"

@@ -58,3 +58,49 @@ def plot_tempo_profile(path: str | Path, result, episodes: int = 4) -> Path:
         fig.savefig(tmp, format="png", dpi=120)
     plt.close(fig)
     return path
+
+
+def plot_eval(out_dir: Path, labels: list[str], aggs: list[dict], task: str) -> None:
+    """Success against mean successful time per run, and failure counts as stacked bars
+    (like the paper's Fig. 4); written to ``out_dir/success_time.png`` and ``failures.png``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for name, a in zip(labels, aggs):
+        if a["mean_time"] is not None:
+            ax.scatter(a["mean_time"], 100 * a["success_rate"], s=60)
+            ax.annotate(
+                name,
+                (a["mean_time"], 100 * a["success_rate"]),
+                textcoords="offset points",
+                xytext=(5, 5),
+            )
+    ax.set_xlabel("mean successful execution time (s)")
+    ax.set_ylabel("success rate (%)")
+    ax.set_ylim(-5, 105)
+    ax.set_title(f"{task}: success vs time")
+    fig.tight_layout()
+    with atomic_output(out_dir / "success_time.png") as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+    kinds = list(aggs[0]["failures"])
+    fig, ax = plt.subplots(figsize=(1.6 + 1.1 * len(labels), 4))
+    bottom = np.zeros(len(labels))
+    for k in kinds:
+        vals = np.array([a["failures"].get(k, 0) for a in aggs], dtype=float)
+        ax.bar(labels, vals, bottom=bottom, label=k.replace("_", " "))
+        bottom += vals
+    for i, tot in enumerate(bottom):
+        ax.text(i, tot + 0.1, f"{int(tot)}", ha="center", va="bottom")
+    ax.set_ylabel(f"failed trials (of {aggs[0]['trials']})")
+    ax.set_title(f"{task}: failures by phase")
+    ax.legend()
+    fig.tight_layout()
+    with atomic_output(out_dir / "failures.png") as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)

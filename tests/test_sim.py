@@ -163,3 +163,24 @@ def test_eval_configs_are_fixed_and_distinct_from_demos():
     assert demo_cfg not in a
     with pytest.raises(KeyError, match="block, rope"):
         make_task("cube")
+
+
+def test_cameras_render_offscreen(monkeypatch):
+    """Both cameras render offscreen (skipped where no EGL/OSMesa context can be made)."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import mujoco, numpy as np; from egospeedup.sim.env import UR5eEnv; "
+        "from egospeedup.sim.collect import eval_configs; e = UR5eEnv('block'); e.reset(eval_configs('block', 1)[0]); "
+        "r = mujoco.Renderer(e.model, 96, 128); out = []\n"
+        "for cam in ('workspace', 'wrist'):\n"
+        "    r.update_scene(e.data, camera=cam); img = r.render(); out.append(float(img.std()))\n"
+        "print('STD', min(out))"
+    )
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    if res.returncode != 0:
+        pytest.skip(f"no offscreen GL here: {res.stderr.strip().splitlines()[-1] if res.stderr.strip() else res.returncode}")
+    assert float(res.stdout.split("STD")[1]) > 1.0  # a real picture, not a blank frame

@@ -134,7 +134,7 @@ def run_robot_demo(env: UR5eEnv, config: dict, rng: np.random.Generator) -> Epis
     """Run the teleoperator on ``config``; return the recorded episode (at 10 Hz)."""
     task = env.task
     ik = TcpIK(env.model, env.arm_qpos, env.arm_dof, env.tcp_site)
-    q_start, _ = ik.solve(np.array(config["tcp_start"]), 0.0, np.array(C.HOME_QPOS))
+    q_start = env.start_qpos(config)
     obs = env.reset(config, arm_qpos=q_start)
     plan = task.plan(config, env.data)
     path = _operator_path(plan, np.array(config["tcp_start"]), 0.0, rng)

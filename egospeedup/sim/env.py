@@ -84,6 +84,18 @@ class UR5eEnv:
         self.time_steps = 0
         return self.observe()
 
+    def start_qpos(self, config: dict) -> NDArray[np.float64]:
+        """The arm configuration that puts the TCP at ``config["tcp_start"]``, pointing down."""
+        from egospeedup.sim.ik import TcpIK
+
+        ik = TcpIK(self.model, self.arm_qpos, self.arm_dof, self.tcp_site)
+        q, _ = ik.solve(np.array(config["tcp_start"]), 0.0, np.array(C.HOME_QPOS))
+        return q
+
+    def reset_to(self, config: dict) -> dict[str, NDArray]:
+        """Reset to a task configuration with the arm at the configuration's start pose."""
+        return self.reset(config, arm_qpos=self.start_qpos(config))
+
     def get_state(self) -> NDArray[np.float64]:
         """Flattened simulator state (mjSTATE_INTEGRATION: time, qpos, qvel, act, ctrl, mocap, ...)."""
         s = np.empty(mujoco.mj_stateSize(self.model, STATE_SPEC))

@@ -143,7 +143,7 @@ def _add_gripper(spec: mujoco.MjSpec, parent=None) -> None:
         rgba=[0.2, 0.2, 0.22, 1],
         mass=0.9,
     )
-    g.add_camera(name="wrist", pos=[0, -0.07, 0.03], xyaxes=[-1, 0, 0, 0, -0.5, 0.866], fovy=75)
+    g.add_camera(name="wrist", pos=[0, -0.07, 0.03], xyaxes=[1, 0, 0, 0, -0.866, 0.5], fovy=75)
     g.add_site(
         name=C.TCP_SITE, pos=[0, 0, C.TCP_OFFSET], size=[0.004, 0, 0], rgba=[1, 0, 0, 0.5], group=4
     )

@@ -1,0 +1,70 @@
+"""Hyperparameters of training, one documented field each (the paper's Table III where it applies)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+
+
+@dataclass
+class TrainConfig:
+    """Everything that determines a training run (saved to ``config.json``)."""
+
+    steps: int = 12_000
+    """Optimiser steps."""
+    batch_size: int = 64
+    """Samples per step (paper: 64)."""
+    lr: float = 1e-4
+    """Peak learning rate (paper: 1e-4)."""
+    lr_final: float = 1e-5
+    """Learning rate at the end of the cosine decay (paper: 1e-5)."""
+    warmup_steps: int = 500
+    """Linear warm-up steps before the cosine decay."""
+    betas: tuple[float, float] = (0.9, 0.95)
+    """AdamW betas (paper)."""
+    weight_decay: float = 1e-3
+    """AdamW weight decay (paper)."""
+    ema_decay: float = 0.999
+    """Decay of the EMA weights that are saved and used (warmed up as (1+k)/(10+k))."""
+    seed: int = 0
+    """Seeds the split, the initialisation, batch sampling and noise."""
+    device: str = "auto"
+    """auto (cuda when present), cpu or cuda."""
+    obs_keys: list[str] = field(default_factory=list)
+    """Low-dimensional observation keys; empty: every obs/* with one vector per step."""
+    obs_steps: int = 2
+    """Observation history (paper: 2); the first step is repeated at an episode start."""
+    valid_fraction: float = 0.1
+    """Fraction of episodes held out for validation (seeded, by episode)."""
+    d_model: int = 64
+    """Transformer width."""
+    n_layers: int = 3
+    """Transformer blocks."""
+    n_heads: int = 4
+    """Attention heads."""
+    dropout: float = 0.0
+    """Dropout in attention and MLP."""
+    consistency_fraction: float = 0.25
+    """Share of each batch trained with the consistency objective (ManiFlow)."""
+    consistency_dt: float = 0.1
+    """Step between the two times compared by the consistency objective."""
+    flow_steps: int = 10
+    """Euler steps of the sampler at inference (paper: 10)."""
+    checkpoint_every: int = 1000
+    """Save a checkpoint every K steps (and at the end)."""
+    log_every: int = 100
+    """Log training loss every K steps; validation loss at every checkpoint."""
+    threads: int = 2
+    """torch CPU threads."""
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["betas"] = list(self.betas)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TrainConfig:
+        known = {f.name for f in fields(cls)}
+        kw = {k: v for k, v in d.items() if k in known}
+        if "betas" in kw:
+            kw["betas"] = tuple(kw["betas"])
+        return cls(**kw)

@@ -1,0 +1,197 @@
+"""Training data: observation histories and action-chunk targets, held in memory.
+
+From a retimed file the targets are its ``action_chunks`` and the loss mask its
+``~chunk_pad``; from a plain robot file the nominal chunks (tempo 1) are built on the fly
+with :func:`egospeedup.retime.retime_chunks`, so Nominal and EgoSpeedUp share one path.
+Needs numpy and h5py only; :mod:`egospeedup.policy.train` turns the arrays into tensors.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from egospeedup.episodes import episode_names, open_robot_file, read_actions
+from egospeedup.errors import InputError, UsageError
+from egospeedup.retime import DEFAULT_HORIZON, retime_chunks
+
+
+@dataclass
+class ChunkData:
+    """All steps of all episodes, concatenated.
+
+    Attributes:
+        obs: (N, D) float32 low-dimensional observation per step (keys concatenated).
+        history: (N, S) int64 indices into ``obs`` of the S observation steps that
+            condition step i (the first step of an episode repeated at its start).
+        chunks: (N, H, A) float32 action-chunk targets.
+        valid: (N, H) bool, false where the chunk index ran past the episode's end.
+        episode_of: (N,) int64 episode index of each step.
+        episodes: episode names, in natural order.
+        obs_keys, obs_dims: the observation keys used and their sizes.
+        retimed: whether the targets came from ``action_chunks``.
+    """
+
+    obs: np.ndarray
+    history: np.ndarray
+    chunks: np.ndarray
+    valid: np.ndarray
+    episode_of: np.ndarray
+    episodes: list[str]
+    obs_keys: list[str]
+    obs_dims: list[int]
+    retimed: bool
+
+    @property
+    def horizon(self) -> int:
+        return self.chunks.shape[1]
+
+    @property
+    def action_dim(self) -> int:
+        return self.chunks.shape[2]
+
+    def split(self, valid_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+        """Step indices of a seeded train/validation split by episode."""
+        n = len(self.episodes)
+        n_val = round(valid_fraction * n) if n > 1 else 0
+        n_val = min(max(n_val, 1 if valid_fraction > 0 and n > 1 else 0), n - 1)
+        rng = np.random.default_rng([seed, 11])
+        val_eps = set(rng.permutation(n)[:n_val].tolist())
+        is_val = np.isin(self.episode_of, list(val_eps))
+        return np.nonzero(~is_val)[0], np.nonzero(is_val)[0]
+
+
+def default_obs_keys(obs: h5py.Group) -> list[str]:
+    """Every observation with one vector per step (datasets of shape (T, D) or (T,))."""
+    return sorted(k for k, v in obs.items() if isinstance(v, h5py.Dataset) and v.ndim in (1, 2))
+
+
+def load_chunk_data(
+    path: str | Path,
+    obs_keys: list[str] | None = None,
+    obs_steps: int = 2,
+    horizon: int | None = None,
+) -> ChunkData:
+    """Read a retimed or plain robot file into a :class:`ChunkData`.
+
+    Raises:
+        InputError: no episodes, a missing observation key (listing the valid ones), a
+            shape that does not match the actions, NaN or infinite values.
+        UsageError: obs_steps < 1 or horizon < 1.
+    """
+    path = Path(path)
+    if obs_steps < 1:
+        raise UsageError(f"obs_steps must be >= 1, got {obs_steps}")
+    with open_robot_file(path) as f:
+        data = f["data"]
+        names = episode_names(data)
+        if not names:
+            raise InputError(path, "/data", "holds no episodes; nothing to train on")
+        first = data[names[0]]
+        retimed = "action_chunks" in first
+        if retimed:
+            file_h = int(first["action_chunks"].shape[1])
+            if horizon is not None and horizon != file_h:
+                raise UsageError(f"the file's chunks have H = {file_h}, not {horizon}")
+            horizon = file_h
+        horizon = horizon or DEFAULT_HORIZON
+        if horizon < 1:
+            raise UsageError(f"horizon must be >= 1, got {horizon}")
+        if "obs" not in first:
+            raise InputError(
+                path, f"episode {names[0]!r}", "has no obs group; expected obs/<key> datasets"
+            )
+        keys = list(obs_keys) if obs_keys else default_obs_keys(first["obs"])
+        if not keys:
+            raise InputError(
+                path, f"episode {names[0]!r}", "has no low-dimensional observations (T, D)"
+            )
+        obs_parts, chunk_parts, valid_parts, hist_parts, ep_parts = [], [], [], [], []
+        dims: list[int] | None = None
+        offset = 0
+        for e, name in enumerate(names):
+            g = data[name]
+            where = f"episode {name!r}"
+            if "actions" not in g:
+                raise InputError(path, where, "has no 'actions' dataset")
+            actions = read_actions(f, path, name)
+            T = len(actions)
+            obs_g = g.get("obs")
+            vecs = []
+            for k in keys:
+                if obs_g is None or k not in obs_g:
+                    have = ", ".join(default_obs_keys(obs_g)) if obs_g is not None else "none"
+                    raise InputError(
+                        path, where, f"has no obs/{k}; low-dimensional keys available: {have}"
+                    )
+                v = np.asarray(obs_g[k][()], dtype=np.float32)
+                v = v.reshape(v.shape[0], -1)
+                if v.shape[0] != T:
+                    raise InputError(
+                        path, where, f"obs/{k} has {v.shape[0]} steps but actions have {T}"
+                    )
+                vecs.append(v)
+            cur = [v.shape[1] for v in vecs]
+            if dims is None:
+                dims = cur
+            elif cur != dims:
+                raise InputError(
+                    path,
+                    where,
+                    f"observation sizes {dict(zip(keys, cur))} differ from the first episode's {dict(zip(keys, dims))}",
+                )
+            o = np.concatenate(vecs, axis=1)
+            if retimed:
+                if "action_chunks" not in g:
+                    raise InputError(
+                        path, where, "has no 'action_chunks' although other episodes do"
+                    )
+                c = np.asarray(g["action_chunks"][()], dtype=np.float32)
+                pad = (
+                    np.asarray(g["chunk_pad"][()], dtype=bool)
+                    if "chunk_pad" in g
+                    else np.zeros(c.shape[:2], bool)
+                )
+                if c.shape != (T, horizon, actions.shape[1]) or pad.shape != (T, horizon):
+                    raise InputError(
+                        path,
+                        where,
+                        f"action_chunks {c.shape} / chunk_pad {pad.shape} do not match actions {actions.shape} "
+                        f"and H = {horizon}; expected ({T}, {horizon}, {actions.shape[1]})",
+                    )
+            else:
+                c, pad = retime_chunks(actions, 1.0, horizon)
+                c = c.astype(np.float32)
+            for arr, label in ((o, "observations"), (c, "action_chunks")):
+                if not np.isfinite(arr).all():
+                    t = int(np.argwhere(~np.isfinite(arr))[0][0])
+                    raise InputError(
+                        path, where, f"{label} contain NaN or infinite values (first at step {t})"
+                    )
+            t = np.arange(T)
+            hist = (
+                np.stack([np.maximum(t - (obs_steps - 1 - s), 0) for s in range(obs_steps)], axis=1)
+                + offset
+            )
+            obs_parts.append(o)
+            chunk_parts.append(c)
+            valid_parts.append(~pad)
+            hist_parts.append(hist)
+            ep_parts.append(np.full(T, e, dtype=np.int64))
+            offset += T
+    if offset == 0:
+        raise InputError(path, "", "the episodes hold no steps; nothing to train on")
+    return ChunkData(
+        obs=np.concatenate(obs_parts),
+        history=np.concatenate(hist_parts).astype(np.int64),
+        chunks=np.concatenate(chunk_parts),
+        valid=np.concatenate(valid_parts),
+        episode_of=np.concatenate(ep_parts),
+        episodes=names,
+        obs_keys=keys,
+        obs_dims=dims or [],
+        retimed=retimed,
+    )

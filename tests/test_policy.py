@@ -1,0 +1,156 @@
+"""The flow-matching policy: it fits a toy problem, checkpoints round-trip, resume is exact,
+bad data gives one-line errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import h5py
+import numpy as np
+import pytest
+import torch
+
+from egospeedup.errors import InputError
+from egospeedup.policy.config import TrainConfig
+from egospeedup.policy.dataset import load_chunk_data
+from egospeedup.policy.policy import Policy
+from egospeedup.policy.train import learning_rate, train
+from egospeedup.synthetic import make_robot_file
+
+H, A, D = 4, 2, 3
+W = np.random.default_rng(0).normal(size=(H, A, D)) * 0.7
+
+
+def toy_file(path, episodes=6, T=40, seed=1, nan=False, bad_shape=False):
+    """Chunks that depend linearly on the observation: chunk[t, j] = W[j] @ x[t]."""
+    rng = np.random.default_rng(seed)
+    with h5py.File(path, "w") as f:
+        for e in range(episodes):
+            x = rng.uniform(-1, 1, size=(T, D)).astype(np.float32)
+            chunks = np.einsum("jad,td->tja", W, x).astype(np.float32)
+            if nan and e == 2:
+                x[5, 1] = np.nan
+            g = f.create_group(f"data/demo_{e}")
+            g.create_dataset("obs/x", data=x)
+            g.create_dataset("actions", data=chunks[:, 0])
+            g.create_dataset("action_chunks", data=chunks[:, :, :1] if bad_shape and e == 1 else chunks)
+            g.create_dataset("chunk_pad", data=np.zeros((T, H), bool))
+            g.create_dataset("tempo", data=np.ones(T))
+    return path
+
+
+def small_cfg(**kw) -> TrainConfig:
+    base = dict(steps=800, batch_size=64, lr=2e-3, lr_final=2e-4, warmup_steps=50, d_model=32, n_layers=2,
+                n_heads=2, checkpoint_every=400, log_every=50, obs_steps=1, seed=0, device="cpu")
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+@pytest.fixture(scope="module")
+def toy_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("toy")
+    data = toy_file(tmp / "toy.h5")
+    res = train(data, tmp / "run", small_cfg())
+    return data, tmp / "run", res
+
+
+def test_loss_falls_and_predict_recovers_linear_chunks(toy_run):
+    data, run, res = toy_run
+    with open(run / "train_log.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert float(rows[-1]["loss"]) < 0.3 * float(rows[0]["loss"])
+    assert rows[-1]["val_loss"] != ""
+    pol = Policy(run, flow_steps=10)
+    x = np.random.default_rng(9).uniform(-0.9, 0.9, size=(20, D)).astype(np.float32)
+    errs10 = [np.abs(pol.predict(xi[None]) - np.einsum("jad,d->ja", W, xi)).mean() for xi in x]
+    errs2 = [np.abs(pol.predict(xi[None], flow_steps=2) - np.einsum("jad,d->ja", W, xi)).mean() for xi in x]
+    span = np.ptp(np.einsum("jad,nd->nja", W, x))
+    assert np.mean(errs10) < 0.08 * span, np.mean(errs10)
+    assert np.mean(errs2) < 0.12 * span, np.mean(errs2)  # few-step sampling works too
+
+
+def test_run_directory_contents(toy_run):
+    data, run, res = toy_run
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["train"]["steps"] == 800 and cfg["data"]["sha256"] and cfg["model"]["obs_keys"] == ["x"]
+    assert (run / "loss.png").read_bytes()[:4] == b"\x89PNG"
+    ck = torch.load(run / "checkpoint.pt", weights_only=True)  # no arbitrary pickles
+    assert {"model", "ema", "optimizer", "generator", "step", "obs_norm", "act_norm"} <= set(ck)
+    assert ck["step"] == 800
+
+
+def test_checkpoint_round_trip_is_deterministic(toy_run):
+    _, run, _ = toy_run
+    obs = np.zeros((1, D), np.float32)
+    a = Policy(run, seed=3).predict(obs)
+    b = Policy(run, seed=3).predict(obs)
+    np.testing.assert_array_equal(a, b)
+    assert a.shape == (H, A)
+    with pytest.raises(ValueError, match="expected"):
+        Policy(run).predict(np.zeros((2, D)))
+
+
+def test_resume_equals_uninterrupted(tmp_path):
+    data = toy_file(tmp_path / "toy.h5", episodes=3, T=20)
+    cfg = small_cfg(steps=40, checkpoint_every=10, log_every=10, d_model=16, n_layers=1)
+    train(data, tmp_path / "full", cfg)
+    part = train(data, tmp_path / "split", cfg, stop_after=20)
+    assert part.step == 20
+    train(data, tmp_path / "split", cfg, resume=True)
+    a = torch.load(tmp_path / "full" / "checkpoint.pt", weights_only=True)
+    b = torch.load(tmp_path / "split" / "checkpoint.pt", weights_only=True)
+    for k in a["ema"]:
+        torch.testing.assert_close(a["ema"][k], b["ema"][k], rtol=0, atol=0)
+    assert (tmp_path / "full" / "train_log.csv").read_text().splitlines()[1:] != []
+
+
+def test_plain_robot_file_uses_nominal_chunks(tmp_path):
+    robot = make_robot_file(tmp_path / "r.h5", episodes=3, seed=0)
+    d = load_chunk_data(robot)
+    assert not d.retimed and d.horizon == 16 and d.obs_keys == ["gripper", "joint_pos"]
+    # nominal chunk j of step t is a[t + j]
+    with h5py.File(robot) as f:
+        a = f["data/demo_0/actions"][()]
+    np.testing.assert_array_equal(d.chunks[0, :3], a[:3])
+    assert d.history[0].tolist() == [0, 0] and d.history[5].tolist() == [4, 5]
+    res = train(robot, tmp_path / "run", small_cfg(steps=5, obs_steps=2, checkpoint_every=5))
+    assert res.step == 5
+
+
+def test_learning_rate_schedule():
+    cfg = TrainConfig(steps=1000, warmup_steps=100, lr=1e-4, lr_final=1e-5)
+    assert learning_rate(0, cfg) == pytest.approx(1e-6)
+    assert learning_rate(99, cfg) == pytest.approx(1e-4)
+    assert learning_rate(1000, cfg) == pytest.approx(1e-5)
+    assert 1e-5 < learning_rate(550, cfg) < 1e-4
+
+
+@pytest.mark.parametrize(
+    ("make", "extra", "match"),
+    [
+        (lambda p: toy_file(p, bad_shape=True), [], "do not match"),
+        (lambda p: toy_file(p, nan=True), [], "NaN"),
+        (lambda p: toy_file(p), ["--obs-keys", "joint_pos"], "no obs/joint_pos; low-dimensional keys available: x"),
+        (lambda p: h5py.File(p, "w").create_group("data").file.close() or p, [], "holds no episodes"),
+    ],
+)
+def test_bad_data_one_line_errors(tmp_path, cli, make, extra, match):
+    path = make(tmp_path / "bad.h5")
+    rc, _, err = cli("train", path, "-o", tmp_path / "run", "--steps", 2, *extra)
+    assert rc == 1 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert match in err, err
+    assert not (tmp_path / "run" / "checkpoint.pt").exists()
+
+
+def test_existing_run_needs_resume(toy_run, cli, tmp_path):
+    data, run, _ = toy_run
+    rc, _, err = cli("train", data, "-o", run, "--steps", 2)
+    assert rc == 2 and "--resume" in err
+    rc, _, err = cli("train", data, "-o", tmp_path / "new", "--resume")
+    assert rc == 2 and "does not exist" in err
+
+
+def test_loader_rejects_missing_key_directly(tmp_path):
+    with pytest.raises(InputError, match="available"):
+        load_chunk_data(toy_file(tmp_path / "t.h5"), ["nope"])
