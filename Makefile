@@ -8,7 +8,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= out/demo
 
-.PHONY: install test test-slow lint format demo bench sweep data example-data clean
+.PHONY: install test test-slow lint format demo experiment example bench sweep data example-data clean
 
 install: $(STAMP)
 
@@ -31,22 +31,49 @@ format: install
 	$(BIN)/ruff format egospeedup tests bench
 	$(BIN)/ruff check --fix egospeedup tests bench
 
+DEMO_STEPS ?= 3000
+DEMO_TRIALS ?= 10
+
+# The whole pipeline on the bundled Block data, with a small training budget.
 demo: install
 	@mkdir -p $(OUT)
-	$(BIN)/egospeedup tempo data/example/robot.h5 data/example/human.csv -o $(OUT)/tempo.csv --plot $(OUT)/tempo.png
-	$(BIN)/egospeedup retime data/example/robot.h5 --tempo $(OUT)/tempo.csv -o $(OUT)/retimed.h5
-	$(BIN)/egospeedup retime data/example/robot.h5 --factor 2 -o $(OUT)/global2x.h5
-	@echo "--- the simulated Block task: human tempo vs nominal, replayed open-loop on the UR5e"
-	$(BIN)/egospeedup tempo data/block/robot.h5 data/block/human.csv -o $(OUT)/block_tempo.csv --plot $(OUT)/block_tempo.png
-	$(BIN)/egospeedup retime data/block/robot.h5 --tempo $(OUT)/block_tempo.csv -o $(OUT)/block_egospeedup.h5
-	$(BIN)/egospeedup retime data/block/robot.h5 --factor 1 -o $(OUT)/block_nominal.h5
-	$(BIN)/egospeedup eval --task block --replay $(OUT)/block_nominal.h5 --episodes 10 -o $(OUT)/replay_nominal
-	$(BIN)/egospeedup eval --task block --replay $(OUT)/block_egospeedup.h5 --episodes 10 -o $(OUT)/replay_egospeedup
-	@echo "demo outputs in $(OUT)/"
+	$(BIN)/egospeedup tempo data/block/robot.h5 data/block/human.csv -o $(OUT)/tempo.csv --plot $(OUT)/tempo.png
+	$(BIN)/egospeedup retime data/block/robot.h5 --tempo $(OUT)/tempo.csv -o $(OUT)/egospeedup.h5
+	$(BIN)/egospeedup eval --task block --replay $(OUT)/egospeedup.h5 --episodes 10 -o $(OUT)/replay
+	rm -rf $(OUT)/nominal $(OUT)/egospeedup
+	$(BIN)/egospeedup train data/block/robot.h5 -o $(OUT)/nominal --steps $(DEMO_STEPS) --threads 1 & p1=$$!; \
+	$(BIN)/egospeedup train $(OUT)/egospeedup.h5 -o $(OUT)/egospeedup --steps $(DEMO_STEPS) --threads 1 & p2=$$!; \
+	wait $$p1 && wait $$p2
+	$(BIN)/egospeedup eval $(OUT)/nominal $(OUT)/egospeedup --task block --trials $(DEMO_TRIALS) --workers 2 -o $(OUT)/eval
+	@echo "demo outputs in $(OUT)/ (table: $(OUT)/eval/table.md)"
+
+TASK ?= block
+STEPS ?= 12000
+TRIALS ?= 50
+RUNS ?= runs/$(TASK)
+
+# The same with the full training budget and more trials, for one task.
+experiment: install
+	@mkdir -p $(RUNS)
+	$(BIN)/egospeedup tempo data/$(TASK)/robot.h5 data/$(TASK)/human.csv -o $(RUNS)/tempo.csv --plot $(RUNS)/tempo.png
+	$(BIN)/egospeedup retime data/$(TASK)/robot.h5 --tempo $(RUNS)/tempo.csv -o $(RUNS)/egospeedup.h5
+	$(BIN)/egospeedup retime data/$(TASK)/robot.h5 --factor 2 -o $(RUNS)/global2x.h5
+	rm -rf $(RUNS)/nominal $(RUNS)/egospeedup $(RUNS)/global2x
+	$(BIN)/egospeedup train data/$(TASK)/robot.h5 -o $(RUNS)/nominal --steps $(STEPS) --threads 1 & p1=$$!; \
+	$(BIN)/egospeedup train $(RUNS)/egospeedup.h5 -o $(RUNS)/egospeedup --steps $(STEPS) --threads 1 & p2=$$!; \
+	wait $$p1 && wait $$p2
+	$(BIN)/egospeedup train $(RUNS)/global2x.h5 -o $(RUNS)/global2x --steps $(STEPS) --threads 2
+	$(BIN)/egospeedup eval $(RUNS)/nominal $(RUNS)/global2x $(RUNS)/egospeedup --task $(TASK) --trials $(TRIALS) --workers 2 -o $(RUNS)/eval
+
+example: install
+	@mkdir -p $(OUT)/example
+	$(BIN)/egospeedup tempo data/example/robot.h5 data/example/human.csv -o $(OUT)/example/tempo.csv --plot $(OUT)/example/tempo.png
+	$(BIN)/egospeedup retime data/example/robot.h5 --tempo $(OUT)/example/tempo.csv -o $(OUT)/example/retimed.h5
 
 bench: install
 	$(PY) bench/bench_retime.py
 	$(PY) bench/bench_sim.py
+	$(PY) bench/bench_policy.py
 
 sweep: install
 	$(PY) bench/tempo_sweep.py

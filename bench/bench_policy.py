@@ -33,14 +33,18 @@ def main() -> None:
     ap.add_argument("--data", type=Path, default=ROOT / "data" / "block" / "robot.h5")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        cfg = TrainConfig(steps=args.steps, checkpoint_every=args.steps, log_every=args.steps, warmup_steps=10)
+        cfg = TrainConfig(
+            steps=args.steps, checkpoint_every=args.steps, log_every=args.steps, warmup_steps=10
+        )
         t = time.perf_counter()
         res = train(args.data, Path(tmp) / "run", cfg)
         wall = time.perf_counter() - t
-        print(f"training: {res.samples_per_s:.0f} samples/s ({cfg.batch_size / res.samples_per_s * 1e3:.1f} ms/step, "
-              f"{res.parameters:,} parameters, {torch.get_num_threads()} threads); {args.steps} steps took {wall:.1f} s "
-              f"with loading; the default {TrainConfig().steps} steps would take about "
-              f"{TrainConfig().steps * cfg.batch_size / res.samples_per_s / 60:.1f} min")
+        print(
+            f"training: {res.samples_per_s:.0f} samples/s ({cfg.batch_size / res.samples_per_s * 1e3:.1f} ms/step, "
+            f"{res.parameters:,} parameters, {torch.get_num_threads()} threads); {args.steps} steps took {wall:.1f} s "
+            f"with loading; the default {TrainConfig().steps} steps would take about "
+            f"{TrainConfig().steps * cfg.batch_size / res.samples_per_s / 60:.1f} min"
+        )
         torch.set_num_threads(1)
         pol = Policy(Path(tmp) / "run")
         obs = np.zeros((pol.obs_steps, pol.meta["obs_dim"]), np.float32)
@@ -51,7 +55,9 @@ def main() -> None:
             t = time.perf_counter()
             for _ in range(n):
                 pol.predict(obs, flow_steps=steps)
-            print(f"predict, batch 1, 1 thread, {steps:>2} flow steps: {(time.perf_counter() - t) / n * 1e3:.2f} ms")
+            print(
+                f"predict, batch 1, 1 thread, {steps:>2} flow steps: {(time.perf_counter() - t) / n * 1e3:.2f} ms"
+            )
 
 
 if __name__ == "__main__":

@@ -347,6 +347,7 @@ def train(
     checkpoint_every: Annotated[
         int, typer.Option(min=1, help="Save a checkpoint every K steps.")
     ] = 1000,
+    threads: Annotated[int, typer.Option(min=1, help="torch CPU threads.")] = 2,
     resume: Annotated[
         bool, typer.Option("--resume", help="Continue the run in OUTPUT from its checkpoint.")
     ] = False,
@@ -369,6 +370,7 @@ def train(
         device=device.value,
         obs_keys=list(obs_keys or []),
         checkpoint_every=checkpoint_every,
+        threads=threads,
     )
     r = run_train(data, output, cfg, resume=resume, progress=sys.stderr.isatty())
     if r.interrupted:
@@ -452,7 +454,7 @@ def eval_(
     from egospeedup.display import format_table
     from egospeedup.evaluate import evaluate_runs, replay_file
 
-    fmt = lambda x: "-" if x is None else f"{x:.2f}"  # noqa: E731
+    fmt = lambda x: "-" if x is None else f"{x:.2f}"
     if replay is not None:
         if runs:
             raise UsageError("give either RUN_DIRs or --replay, not both")

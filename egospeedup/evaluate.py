@@ -114,7 +114,7 @@ def replay_episode(
     )
 
 
-def summarize(records: list[TrialRecord], failure_kinds: tuple[str, ...]) -> dict:
+def summarize(records: list, failure_kinds: tuple[str, ...]) -> dict:
     """Success rate, mean/median successful time and failure counts."""
     times = [r.time for r in records if r.success and r.time is not None]
     fails = {k: 0 for k in failure_kinds}
@@ -355,23 +355,11 @@ def aggregate(
 ) -> list[dict]:
     """Per run: success, mean/median successful time, speedup and paired tests vs run 0."""
     by_run = [[t for t in trials if t.run == r] for r in range(n_runs)]
-    key = lambda t: (t.config, t.seed)  # noqa: E731
+    key = lambda t: (t.config, t.seed)
     ref = {key(t): t for t in by_run[0]}
     out = []
     for r, ts in enumerate(by_run):
-        times = [t.time for t in ts if t.success]
-        fails = {k: 0 for k in failure_kinds}
-        for t in ts:
-            if not t.success:
-                fails[t.failure or "unknown"] = fails.get(t.failure or "unknown", 0) + 1
-        agg = {
-            "trials": len(ts),
-            "successes": sum(t.success for t in ts),
-            "success_rate": sum(t.success for t in ts) / max(len(ts), 1),
-            "mean_time": statistics.fmean(times) if times else None,
-            "median_time": statistics.median(times) if times else None,
-            "failures": fails,
-        }
+        agg = summarize(ts, failure_kinds)
         ref_mean = out[0]["mean_time"] if out else agg["mean_time"]
         agg["speedup"] = (ref_mean / agg["mean_time"]) if ref_mean and agg["mean_time"] else None
         if r > 0:

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 
-from egospeedup.evaluate import aggregate, ClosedLoopTrial, evaluate_runs, paired_t_test
+from egospeedup.evaluate import ClosedLoopTrial, aggregate, evaluate_runs, paired_t_test
 from egospeedup.policy.config import TrainConfig
 from egospeedup.policy.train import train
 
@@ -23,9 +22,17 @@ def test_paired_t_test_hand_computed():
 
 
 def test_aggregate_speedup_and_pairs():
-    T = lambda run, c, ok, t: ClosedLoopTrial(run, c, 0, ok, t, None if ok else "picking", 10, 0.1, 0.9)  # noqa: E731
-    trials = [T(0, 0, True, 10.0), T(0, 1, True, 12.0), T(0, 2, False, None),
-              T(1, 0, True, 5.0), T(1, 1, True, 6.0), T(1, 2, True, 7.0)]
+    T = lambda run, c, ok, t: ClosedLoopTrial(
+        run, c, 0, ok, t, None if ok else "picking", 10, 0.1, 0.9
+    )
+    trials = [
+        T(0, 0, True, 10.0),
+        T(0, 1, True, 12.0),
+        T(0, 2, False, None),
+        T(1, 0, True, 5.0),
+        T(1, 1, True, 6.0),
+        T(1, 2, True, 7.0),
+    ]
     a = aggregate(trials, 2, ("picking", "unstable_placement"))
     assert a[0]["mean_time"] == pytest.approx(11.0) and a[1]["mean_time"] == pytest.approx(6.0)
     assert a[1]["speedup"] == pytest.approx(11.0 / 6.0)
@@ -41,16 +48,37 @@ def tiny_run(tmp_path_factory):
 
     tmp = tmp_path_factory.mktemp("ev")
     collect("block", 2, 1, 3, tmp / "data")
-    cfg = TrainConfig(steps=20, d_model=16, n_layers=1, n_heads=2, checkpoint_every=20, log_every=10,
-                      warmup_steps=5, device="cpu")
+    cfg = TrainConfig(
+        steps=20,
+        d_model=16,
+        n_layers=1,
+        n_heads=2,
+        checkpoint_every=20,
+        log_every=10,
+        warmup_steps=5,
+        device="cpu",
+    )
     train(tmp / "data" / "robot.h5", tmp / "run", cfg)
     return tmp
 
 
 def test_eval_report_fields_and_reproducibility(tiny_run, cli):
     out = tiny_run / "rep"
-    rc, stdout, err = cli("eval", tiny_run / "run", tiny_run / "run", "--task", "block", "--trials", 1,
-                          "--seeds", 0, "--seeds", 1, "-o", out)
+    rc, stdout, err = cli(
+        "eval",
+        tiny_run / "run",
+        tiny_run / "run",
+        "--task",
+        "block",
+        "--trials",
+        1,
+        "--seeds",
+        0,
+        "--seeds",
+        1,
+        "-o",
+        out,
+    )
     assert rc == 0, err
     assert "closed-loop" in stdout
     rep = json.loads((out / "eval.json").read_text())
@@ -63,18 +91,25 @@ def test_eval_report_fields_and_reproducibility(tiny_run, cli):
     for f in ("table.md", "success_time.png", "failures.png"):
         assert (out / f).exists()
     again = evaluate_runs([tiny_run / "run"], "block", trials=1, seeds=[0, 1])
-    strip = lambda ts: [{k: v for k, v in x.items() if not k.endswith("_s") and k != "run"} for x in ts]  # noqa: E731
+    strip = lambda ts: [
+        {k: v for k, v in x.items() if not k.endswith("_s") and k != "run"} for x in ts
+    ]
     assert strip(again["trials"]) == strip(rep["trials"][:2])
 
 
 def test_workers_do_not_change_results(tiny_run):
     one = evaluate_runs([tiny_run / "run"], "block", trials=2, workers=1)
     two = evaluate_runs([tiny_run / "run"], "block", trials=2, workers=2)
-    key = lambda r: [(t["config"], t["seed"], t["success"], t["time"], t["failure"], t["steps"]) for t in r["trials"]]  # noqa: E731
+    key = lambda r: [
+        (t["config"], t["seed"], t["success"], t["time"], t["failure"], t["steps"])
+        for t in r["trials"]
+    ]
     assert key(one) == key(two)
 
 
-@pytest.mark.parametrize("case", ["no checkpoint", "other task", "action size", "zero trials", "unknown task"])
+@pytest.mark.parametrize(
+    "case", ["no checkpoint", "other task", "action size", "zero trials", "unknown task"]
+)
 def test_bad_input(tiny_run, tmp_path, cli, case):
     run = tiny_run / "run"
     args = {
@@ -87,11 +122,18 @@ def test_bad_input(tiny_run, tmp_path, cli, case):
     if case == "action size":
         from tests.test_policy import small_cfg, toy_file
 
-        train(toy_file(tmp_path / "toy.h5"), tmp_path / "toy", small_cfg(steps=2, checkpoint_every=2))
+        train(
+            toy_file(tmp_path / "toy.h5"), tmp_path / "toy", small_cfg(steps=2, checkpoint_every=2)
+        )
         args[1] = tmp_path / "toy"
     rc, _, err = cli(*args, "-o", tmp_path / "rep")
     assert rc != 0 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert not (tmp_path / "rep").exists()
-    expect = {"no checkpoint": "checkpoint.pt", "other task": "another task", "action size": "the UR5e takes 7",
-              "zero trials": "--trials", "unknown task": "'cube'"}[case]
+    expect = {
+        "no checkpoint": "checkpoint.pt",
+        "other task": "another task",
+        "action size": "the UR5e takes 7",
+        "zero trials": "--trials",
+        "unknown task": "'cube'",
+    }[case]
     assert expect in err, err

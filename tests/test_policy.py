@@ -34,15 +34,30 @@ def toy_file(path, episodes=6, T=40, seed=1, nan=False, bad_shape=False):
             g = f.create_group(f"data/demo_{e}")
             g.create_dataset("obs/x", data=x)
             g.create_dataset("actions", data=chunks[:, 0])
-            g.create_dataset("action_chunks", data=chunks[:, :, :1] if bad_shape and e == 1 else chunks)
+            g.create_dataset(
+                "action_chunks", data=chunks[:, :, :1] if bad_shape and e == 1 else chunks
+            )
             g.create_dataset("chunk_pad", data=np.zeros((T, H), bool))
             g.create_dataset("tempo", data=np.ones(T))
     return path
 
 
 def small_cfg(**kw) -> TrainConfig:
-    base = dict(steps=800, batch_size=64, lr=2e-3, lr_final=2e-4, warmup_steps=50, d_model=32, n_layers=2,
-                n_heads=2, checkpoint_every=400, log_every=50, obs_steps=1, seed=0, device="cpu")
+    base = dict(
+        steps=800,
+        batch_size=64,
+        lr=2e-3,
+        lr_final=2e-4,
+        warmup_steps=50,
+        d_model=32,
+        n_layers=2,
+        n_heads=2,
+        checkpoint_every=400,
+        log_every=50,
+        obs_steps=1,
+        seed=0,
+        device="cpu",
+    )
     base.update(kw)
     return TrainConfig(**base)
 
@@ -56,7 +71,7 @@ def toy_run(tmp_path_factory):
 
 
 def test_loss_falls_and_predict_recovers_linear_chunks(toy_run):
-    data, run, res = toy_run
+    _data, run, _res = toy_run
     with open(run / "train_log.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert float(rows[-1]["loss"]) < 0.3 * float(rows[0]["loss"])
@@ -64,16 +79,21 @@ def test_loss_falls_and_predict_recovers_linear_chunks(toy_run):
     pol = Policy(run, flow_steps=10)
     x = np.random.default_rng(9).uniform(-0.9, 0.9, size=(20, D)).astype(np.float32)
     errs10 = [np.abs(pol.predict(xi[None]) - np.einsum("jad,d->ja", W, xi)).mean() for xi in x]
-    errs2 = [np.abs(pol.predict(xi[None], flow_steps=2) - np.einsum("jad,d->ja", W, xi)).mean() for xi in x]
+    errs2 = [
+        np.abs(pol.predict(xi[None], flow_steps=2) - np.einsum("jad,d->ja", W, xi)).mean()
+        for xi in x
+    ]
     span = np.ptp(np.einsum("jad,nd->nja", W, x))
     assert np.mean(errs10) < 0.08 * span, np.mean(errs10)
     assert np.mean(errs2) < 0.12 * span, np.mean(errs2)  # few-step sampling works too
 
 
 def test_run_directory_contents(toy_run):
-    data, run, res = toy_run
+    _data, run, _res = toy_run
     cfg = json.loads((run / "config.json").read_text())
-    assert cfg["train"]["steps"] == 800 and cfg["data"]["sha256"] and cfg["model"]["obs_keys"] == ["x"]
+    assert (
+        cfg["train"]["steps"] == 800 and cfg["data"]["sha256"] and cfg["model"]["obs_keys"] == ["x"]
+    )
     assert (run / "loss.png").read_bytes()[:4] == b"\x89PNG"
     ck = torch.load(run / "checkpoint.pt", weights_only=True)  # no arbitrary pickles
     assert {"model", "ema", "optimizer", "generator", "step", "obs_norm", "act_norm"} <= set(ck)
@@ -131,8 +151,16 @@ def test_learning_rate_schedule():
     [
         (lambda p: toy_file(p, bad_shape=True), [], "do not match"),
         (lambda p: toy_file(p, nan=True), [], "NaN"),
-        (lambda p: toy_file(p), ["--obs-keys", "joint_pos"], "no obs/joint_pos; low-dimensional keys available: x"),
-        (lambda p: h5py.File(p, "w").create_group("data").file.close() or p, [], "holds no episodes"),
+        (
+            lambda p: toy_file(p),
+            ["--obs-keys", "joint_pos"],
+            "no obs/joint_pos; low-dimensional keys available: x",
+        ),
+        (
+            lambda p: h5py.File(p, "w").create_group("data").file.close() or p,
+            [],
+            "holds no episodes",
+        ),
     ],
 )
 def test_bad_data_one_line_errors(tmp_path, cli, make, extra, match):

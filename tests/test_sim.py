@@ -180,7 +180,11 @@ def test_cameras_render_offscreen(monkeypatch):
         "print('STD', min(out))"
     )
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120
+    )
     if res.returncode != 0:
-        pytest.skip(f"no offscreen GL here: {res.stderr.strip().splitlines()[-1] if res.stderr.strip() else res.returncode}")
+        pytest.skip(
+            f"no offscreen GL here: {res.stderr.strip().splitlines()[-1] if res.stderr.strip() else res.returncode}"
+        )
     assert float(res.stdout.split("STD")[1]) > 1.0  # a real picture, not a blank frame

@@ -35,6 +35,10 @@ class TrainConfig:
     """Observation history (paper: 2); the first step is repeated at an episode start."""
     valid_fraction: float = 0.1
     """Fraction of episodes held out for validation (seeded, by episode)."""
+    relative_to: str = "joint_pos"
+    """Predict the joint targets relative to this observation (the current joint
+    positions), so the network resolves millimetres rather than the whole workspace;
+    empty or absent from the observations: absolute targets."""
     d_model: int = 64
     """Transformer width."""
     n_layers: int = 3

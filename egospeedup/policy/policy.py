@@ -12,7 +12,7 @@ from egospeedup.errors import InputError
 from egospeedup.policy.config import TrainConfig
 from egospeedup.policy.flow import sample
 from egospeedup.policy.normalizer import MinMax
-from egospeedup.policy.train import CHECKPOINT, build_model
+from egospeedup.policy.train import CHECKPOINT, build_model, chunk_base
 
 
 class Policy:
@@ -97,4 +97,5 @@ class Policy:
             flow_steps or self.flow_steps,
             self.generator,
         )
-        return self.act_norm.decode(x[0]).cpu().numpy()
+        chunk = self.act_norm.decode(x[0]).cpu().numpy()
+        return chunk + chunk_base(arr[-1:], self.meta.get("relative"), self.action_dim)

@@ -77,15 +77,44 @@ def build_model(meta: dict, cfg: TrainConfig) -> ChunkDiT:
     )
 
 
+def relative_frame(
+    obs_keys: list[str], obs_dims: list[int], action_dim: int, key: str
+) -> dict | None:
+    """Where the current joint positions sit in the observation vector, if the run predicts
+    joint targets relative to them (``TrainConfig.relative_to``)."""
+    if not key or key not in obs_keys:
+        return None
+    i = obs_keys.index(key)
+    if obs_dims[i] > action_dim:
+        return None
+    return {"key": key, "offset": int(sum(obs_dims[:i])), "dims": int(obs_dims[i])}
+
+
+def chunk_base(obs: np.ndarray, rel: dict | None, action_dim: int) -> np.ndarray:
+    """(N, A) offsets subtracted from each step's chunk before normalisation: the current
+    joint positions in the first ``dims`` action dimensions, zeros elsewhere."""
+    base = np.zeros((obs.shape[0], action_dim), dtype=np.float32)
+    if rel is not None:
+        base[:, : rel["dims"]] = obs[:, rel["offset"] : rel["offset"] + rel["dims"]]
+    return base
+
+
 class _Tensors:
-    """The dataset on the device, normalised."""
+    """The dataset on the device, normalised (targets relative to ``rel`` where given)."""
 
     def __init__(
-        self, data: ChunkData, idx: np.ndarray, obs_n: MinMax, act_n: MinMax, device: torch.device
+        self,
+        data: ChunkData,
+        idx: np.ndarray,
+        obs_n: MinMax,
+        act_n: MinMax,
+        device: torch.device,
+        rel: dict | None,
     ) -> None:
         self.obs = obs_n.encode(torch.from_numpy(data.obs).to(device))
         self.hist = torch.from_numpy(data.history[idx]).to(device)
-        self.chunks = act_n.encode(torch.from_numpy(data.chunks[idx]).to(device))
+        targets = data.chunks[idx] - chunk_base(data.obs[idx], rel, data.action_dim)[:, None, :]
+        self.chunks = act_n.encode(torch.from_numpy(targets).to(device))
         self.valid = torch.from_numpy(data.valid[idx]).to(device)
 
     def __len__(self) -> int:
@@ -144,6 +173,7 @@ def train(
         "episodes": len(data.episodes),
         "train_samples": len(train_idx),
         "valid_samples": len(val_idx),
+        "relative": relative_frame(data.obs_keys, data.obs_dims, data.action_dim, cfg.relative_to),
     }
     if resume and saved["data"]["sha256"] != data_hash:
         raise UsageError(f"{data_path} is not the file this run was trained on (its hash differs)")
@@ -153,7 +183,11 @@ def train(
     gen = torch.Generator(device=device).manual_seed(cfg.seed)
     train_steps_obs = torch.from_numpy(np.unique(data.history[train_idx]))
     obs_n = MinMax.fit(torch.from_numpy(data.obs)[train_steps_obs])
-    act_n = MinMax.fit(torch.from_numpy(data.chunks[train_idx][data.valid[train_idx]]))
+    rel = meta["relative"]
+    targets = (
+        data.chunks[train_idx] - chunk_base(data.obs[train_idx], rel, data.action_dim)[:, None, :]
+    )
+    act_n = MinMax.fit(torch.from_numpy(targets[data.valid[train_idx]]))
     model = build_model(meta, cfg).to(device)
     ema = copy.deepcopy(model).requires_grad_(False)
     opt = torch.optim.AdamW(
@@ -173,8 +207,12 @@ def train(
         step = int(ck["step"])
         log_rows = _read_log(run_dir / "train_log.csv", step)
     obs_n_d, act_n_d = obs_n.to(device), act_n.to(device)
-    tr = _Tensors(data, train_idx, obs_n_d, act_n_d, device)
-    va = _Tensors(data, val_idx, obs_n_d, act_n_d, device) if len(val_idx) else None
+    tr = _Tensors(data, train_idx, obs_n_d, act_n_d, device, meta["relative"])
+    va = (
+        _Tensors(data, val_idx, obs_n_d, act_n_d, device, meta["relative"])
+        if len(val_idx)
+        else None
+    )
 
     config = {
         "train": cfg.to_dict(),

@@ -199,6 +199,13 @@ def _add_table(spec: mujoco.MjSpec) -> None:
     )
     mat = spec.add_material(name="table", texrepeat=[8, 8], reflectance=0.05)
     mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = tex.name
+    w.add_geom(
+        name="floor",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[3, 3, 0.1],
+        pos=[0, 0, -0.75],
+        rgba=[0.25, 0.25, 0.27, 1],
+    )
     w.add_light(name="top", pos=[0, 0.5, 2.0], dir=[0, 0, -1], diffuse=[0.8, 0.8, 0.8])
     w.add_geom(
         name="table",
