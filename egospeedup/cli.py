@@ -348,6 +348,9 @@ def train(
         int, typer.Option(min=1, help="Save a checkpoint every K steps.")
     ] = 1000,
     threads: Annotated[int, typer.Option(min=1, help="torch CPU threads.")] = 2,
+    obs_steps: Annotated[
+        int, typer.Option(min=1, help="Observation history length (paper: 2).")
+    ] = 2,
     resume: Annotated[
         bool, typer.Option("--resume", help="Continue the run in OUTPUT from its checkpoint.")
     ] = False,
@@ -371,6 +374,7 @@ def train(
         obs_keys=list(obs_keys or []),
         checkpoint_every=checkpoint_every,
         threads=threads,
+        obs_steps=obs_steps,
     )
     r = run_train(data, output, cfg, resume=resume, progress=sys.stderr.isatty())
     if r.interrupted:

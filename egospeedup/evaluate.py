@@ -308,13 +308,13 @@ def _run_trial(spec: tuple[int, int, int, dict, int]) -> ClosedLoopTrial:
     )
 
 
-def check_run_for_task(run_dir: Path, task: str) -> None:
-    """A run's observation keys and action size must fit the task's environment."""
-    import json as _json
+def check_run_for_task(run_dir: Path, task: str, env_dims: dict[str, int]) -> None:
+    """A run's observation keys and sizes, and its action size, must fit the task's environment.
 
+    ``env_dims``: observation key -> size, as the task's environment produces them.
+    """
     from egospeedup.policy.train import CHECKPOINT
     from egospeedup.sim import constants as C
-    from egospeedup.sim.tasks import TASKS
 
     cfg_path = run_dir / "config.json"
     if not (run_dir / CHECKPOINT).is_file() or not cfg_path.is_file():
@@ -323,27 +323,28 @@ def check_run_for_task(run_dir: Path, task: str) -> None:
             "",
             f"has no {CHECKPOINT} and config.json; expected a run directory from `egospeedup train`",
         )
-    model = _json.loads(cfg_path.read_text())["model"]
+    model = json.loads(cfg_path.read_text())["model"]
     if model["action_dim"] != C.ACTION_DIM:
         raise InputError(
             run_dir,
             "",
             f"the policy outputs {model['action_dim']} actions; the UR5e takes {C.ACTION_DIM}",
         )
-    obs_keys = {
-        "block": {"joint_pos", "gripper", "block_poses", "tray_pos"},
-        "rope": {"joint_pos", "gripper", "rope_keypoints"},
-    }[task]
-    missing = [k for k in model["obs_keys"] if k not in obs_keys]
+    missing = [k for k in model["obs_keys"] if k not in env_dims]
     if missing:
         raise InputError(
             run_dir,
             "",
             f"the policy reads observation(s) {', '.join(missing)} that the {task} task does not provide "
-            f"(it provides {', '.join(sorted(obs_keys))}); was it trained on another task?",
+            f"(it provides {', '.join(sorted(env_dims))}); was it trained on another task?",
         )
-    if task not in TASKS:
-        raise UsageError(f"unknown task {task!r}; expected one of {', '.join(TASKS)}")
+    for k, dim in zip(model["obs_keys"], model["obs_dims"]):
+        if env_dims[k] != dim:
+            raise InputError(
+                run_dir,
+                "",
+                f"the policy expects obs/{k} of size {dim}; the {task} task gives {env_dims[k]}",
+            )
 
 
 def run_label(run_dir: Path) -> str:
@@ -451,15 +452,8 @@ def evaluate_runs(
         k: int(np.asarray(v).size) for k, v in env.reset_to(eval_configs(task, 1)[0]).items()
     }
     for r in run_paths:
-        check_run_for_task(r, task)
+        check_run_for_task(r, task, env_dims)
         model = json.loads((r / "config.json").read_text())["model"]
-        for k, dim in zip(model["obs_keys"], model["obs_dims"]):
-            if env_dims.get(k) != dim:
-                raise InputError(
-                    r,
-                    "",
-                    f"the policy expects obs/{k} of size {dim}; the {task} task gives {env_dims.get(k)}",
-                )
         if model["horizon"] < action_steps:
             raise UsageError(
                 f"--action-steps {action_steps} exceeds the policy horizon {model['horizon']} of {r}"

@@ -110,8 +110,14 @@ def _run_and_check(cli, tmp_path, argv, out: Path, where: str, existing: bool, o
     assert not list(tmp_path.glob(".*.tmp"))
 
 
-@pytest.mark.parametrize("case", list(TEMPO_CASES))
-@pytest.mark.parametrize("existing", [False, True])
+def _cases(table: dict) -> list[tuple[str, bool]]:
+    """Every case without and with a pre-existing output (not where the output is an input)."""
+    return [
+        (c, e) for c in table for e in (False, True) if not (e and c.startswith("output equals"))
+    ]
+
+
+@pytest.mark.parametrize(("case", "existing"), _cases(TEMPO_CASES))
 def test_tempo_bad_input(tmp_path, cli, case, existing):
     spec = {
         "robot": good_robot(tmp_path),
@@ -120,8 +126,6 @@ def test_tempo_bad_input(tmp_path, cli, case, existing):
     }
     spec.update(TEMPO_CASES[case](tmp_path))
     out = spec["robot"] if spec.get("out") == "robot" else tmp_path / "tempo.csv"
-    if out == spec["robot"] and existing:
-        pytest.skip("the output is the input here")
     argv = ["tempo", spec["robot"], spec["human"], "-o", out, *spec["extra"]]
     _run_and_check(cli, tmp_path, argv, out, spec["where"], existing, "out" in spec)
     if "file" in spec["where"] or spec["where"].startswith(("line", "demo", "/data")):
@@ -178,8 +182,7 @@ RETIME_CASES = {
 }
 
 
-@pytest.mark.parametrize("case", list(RETIME_CASES))
-@pytest.mark.parametrize("existing", [False, True])
+@pytest.mark.parametrize(("case", "existing"), _cases(RETIME_CASES))
 def test_retime_bad_input(tmp_path, cli, case, existing):
     spec = {
         "robot": good_robot(tmp_path),
@@ -188,8 +191,6 @@ def test_retime_bad_input(tmp_path, cli, case, existing):
     }
     spec.update(RETIME_CASES[case](tmp_path))
     out = {"robot": spec["robot"], "tempo": spec["tempo"]}.get(spec.get("out"), tmp_path / "out.h5")
-    if spec.get("out") and existing:
-        pytest.skip("the output is an input here")
     argv = ["retime", spec["robot"], "-o", out, *spec["extra"]]
     if spec["tempo"] is not None:
         argv += ["--tempo", spec["tempo"]]

@@ -145,7 +145,7 @@ class UR5eEnv:
 
     # --------------------------------------------------------------- observe
     def observe(self) -> dict[str, NDArray]:
-        """Low-dimensional observations: joint positions, gripper opening, object state."""
+        """Low-dimensional observations: joint positions, gripper opening (m), object state."""
         d = self.data
         obs = {
             "joint_pos": d.qpos[self.arm_qpos].copy(),
