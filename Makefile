@@ -39,7 +39,9 @@ demo: install
 	@mkdir -p $(OUT)
 	$(BIN)/egospeedup tempo data/block/robot.h5 data/block/human.csv -o $(OUT)/tempo.csv --plot $(OUT)/tempo.png
 	$(BIN)/egospeedup retime data/block/robot.h5 --tempo $(OUT)/tempo.csv -o $(OUT)/egospeedup.h5
-	$(BIN)/egospeedup eval --task block --replay $(OUT)/egospeedup.h5 --episodes 10 -o $(OUT)/replay
+	$(BIN)/egospeedup retime data/block/robot.h5 --factor 1 -o $(OUT)/nominal.h5
+	$(BIN)/egospeedup eval --task block --replay $(OUT)/nominal.h5 --episodes 10 -o $(OUT)/replay_nominal
+	$(BIN)/egospeedup eval --task block --replay $(OUT)/egospeedup.h5 --episodes 10 -o $(OUT)/replay_egospeedup
 	rm -rf $(OUT)/nominal $(OUT)/egospeedup
 	$(BIN)/egospeedup train data/block/robot.h5 -o $(OUT)/nominal --steps $(DEMO_STEPS) --threads 1 & p1=$$!; \
 	$(BIN)/egospeedup train $(OUT)/egospeedup.h5 -o $(OUT)/egospeedup --steps $(DEMO_STEPS) --threads 1 & p2=$$!; \

@@ -351,6 +351,12 @@ def train(
     obs_steps: Annotated[
         int, typer.Option(min=1, help="Observation history length (paper: 2).")
     ] = 2,
+    joint_noise: Annotated[
+        float,
+        typer.Option(
+            min=0.0, help="Training noise (rad) on the observed joints, targets kept (0: off)."
+        ),
+    ] = 0.0,
     resume: Annotated[
         bool, typer.Option("--resume", help="Continue the run in OUTPUT from its checkpoint.")
     ] = False,
@@ -375,6 +381,7 @@ def train(
         checkpoint_every=checkpoint_every,
         threads=threads,
         obs_steps=obs_steps,
+        joint_noise=joint_noise,
     )
     r = run_train(data, output, cfg, resume=resume, progress=sys.stderr.isatty())
     if r.interrupted:

@@ -182,3 +182,25 @@ def test_existing_run_needs_resume(toy_run, cli, tmp_path):
 def test_loader_rejects_missing_key_directly(tmp_path):
     with pytest.raises(InputError, match="available"):
         load_chunk_data(toy_file(tmp_path / "t.h5"), ["nope"])
+
+
+def test_joint_noise_keeps_absolute_targets(tmp_path):
+    """Noise injection perturbs the observed joints but not the absolute targets."""
+    from egospeedup.policy.train import _Tensors, chunk_base, relative_frame
+
+    robot = make_robot_file(tmp_path / "r.h5", episodes=2, seed=0)
+    d = load_chunk_data(robot)
+    rel = relative_frame(d.obs_keys, d.obs_dims, d.action_dim, "joint_pos")
+    idx = np.arange(len(d.obs))
+    targets = d.chunks - chunk_base(d.obs, rel, d.action_dim)[:, None, :]
+    from egospeedup.policy.normalizer import MinMax
+
+    obs_n, act_n = MinMax.fit(torch.from_numpy(d.obs)), MinMax.fit(torch.from_numpy(targets))
+    tr = _Tensors(d, idx, obs_n, act_n, torch.device("cpu"), rel)
+    rows = torch.arange(10)
+    x1, obs, _ = tr.batch(rows, noise=0.05, generator=torch.Generator().manual_seed(0))
+    q_noisy = obs_n.decode(obs[:, -1])[:, rel["offset"] : rel["offset"] + rel["dims"]]
+    absolute = act_n.decode(x1)[:, :, : rel["dims"]] + q_noisy[:, None, :]
+    np.testing.assert_allclose(absolute.numpy(), d.chunks[:10, :, : rel["dims"]], atol=1e-4)
+    q_clean = d.obs[:10, rel["offset"] : rel["offset"] + rel["dims"]]
+    assert np.abs(q_noisy.numpy() - q_clean).max() > 0.01  # the observation really moved

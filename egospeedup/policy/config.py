@@ -51,6 +51,10 @@ class TrainConfig:
     """Share of each batch trained with the consistency objective (ManiFlow)."""
     consistency_dt: float = 0.1
     """Step between the two times compared by the consistency objective."""
+    joint_noise: float = 0.0
+    """Std (rad) of noise added to the observed joint positions during training, with the
+    relative targets shifted by the same amount, so the policy learns to steer back to the
+    demonstrated targets from perturbed states (noise injection as in DART); 0 = off."""
     flow_steps: int = 10
     """Euler steps of the sampler at inference (paper: 10)."""
     checkpoint_every: int = 1000

@@ -112,6 +112,7 @@ class _Tensors:
         rel: dict | None,
     ) -> None:
         self.obs = obs_n.encode(torch.from_numpy(data.obs).to(device))
+        self.rel, self.obs_scale, self.act_scale = rel, obs_n.scale, act_n.scale
         self.hist = torch.from_numpy(data.history[idx]).to(device)
         targets = data.chunks[idx] - chunk_base(data.obs[idx], rel, data.action_dim)[:, None, :]
         self.chunks = act_n.encode(torch.from_numpy(targets).to(device))
@@ -120,8 +121,21 @@ class _Tensors:
     def __len__(self) -> int:
         return len(self.hist)
 
-    def batch(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        return self.chunks[rows], self.obs[self.hist[rows]], self.valid[rows]
+    def batch(
+        self, rows: torch.Tensor, noise: float = 0.0, generator: torch.Generator | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(chunks, obs history, mask) of ``rows``; with ``noise`` > 0 the observed joint
+        positions are perturbed by eps ~ N(0, noise^2) (the same at every history step) and
+        the relative targets by -eps, i.e. the demonstrated absolute targets are kept."""
+        x1, obs = self.chunks[rows], self.obs[self.hist[rows]]
+        if noise > 0 and self.rel is not None:
+            o, d = self.rel["offset"], self.rel["dims"]
+            eps = noise * torch.randn((len(rows), d), generator=generator, device=x1.device)
+            obs = obs.clone()
+            obs[:, :, o : o + d] += (2.0 * eps / self.obs_scale[o : o + d])[:, None, :]
+            x1 = x1.clone()
+            x1[:, :, :d] -= (2.0 * eps / self.act_scale[:d])[:, None, :]
+        return x1, obs, self.valid[rows]
 
 
 def _data_hash(path: Path) -> str:
@@ -259,7 +273,7 @@ def train(
             for g in opt.param_groups:
                 g["lr"] = lr
             rows = torch.randint(len(tr), (cfg.batch_size,), generator=gen, device=device)
-            x1, obs, mask = tr.batch(rows)
+            x1, obs, mask = tr.batch(rows, cfg.joint_noise, gen)
             loss, _parts = flow_loss(
                 model, ema, x1, obs, mask, gen, cfg.consistency_fraction, cfg.consistency_dt
             )
