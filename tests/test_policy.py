@@ -204,3 +204,18 @@ def test_joint_noise_keeps_absolute_targets(tmp_path):
     np.testing.assert_allclose(absolute.numpy(), d.chunks[:10, :, : rel["dims"]], atol=1e-4)
     q_clean = d.obs[:10, rel["offset"] : rel["offset"] + rel["dims"]]
     assert np.abs(q_noisy.numpy() - q_clean).max() > 0.01  # the observation really moved
+
+
+def test_normalizer_range_and_min_span():
+    from egospeedup.policy.normalizer import MIN_SPAN, MinMax
+
+    x = torch.tensor([[0.0, -1.5708, 2.0], [1.0, -1.5703, 4.0]])
+    n = MinMax.fit(x)
+    y = n.encode(x)
+    torch.testing.assert_close(y[:, 0], torch.tensor([-1.0, 1.0]))
+    torch.testing.assert_close(y[:, 2], torch.tensor([-1.0, 1.0]))
+    # a dimension that barely varies is not blown up: 0.5 mrad stays a small fraction of [-1, 1]
+    assert float(y[:, 1].abs().max()) <= 0.0005 / MIN_SPAN + 1e-6
+    torch.testing.assert_close(n.decode(y), x)
+    m = MinMax.from_state(n.state())
+    torch.testing.assert_close(m.encode(x), y)

@@ -5,15 +5,22 @@ from __future__ import annotations
 
 import torch
 
+MIN_SPAN = 0.02
+"""Smallest range a dimension is scaled by (in its own units: m, rad, ...). A dimension
+that barely varies in the demonstrations (a wrist joint held at -pi/2, a quaternion
+component of a resting block) would otherwise have its millimetre noise blown up to the
+whole [-1, 1] range, and any larger deviation in closed loop far outside it."""
+
 
 class MinMax:
-    """``y = 2 (x - lo) / (hi - lo) - 1``; dimensions with ``hi == lo`` map to 0."""
+    """``y = 2 (x - c) / s`` with centre ``c = (lo + hi) / 2`` and scale
+    ``s = max(hi - lo, MIN_SPAN)``: the training range maps onto [-1, 1]."""
 
     def __init__(self, lo: torch.Tensor, hi: torch.Tensor) -> None:
         self.lo = lo.float()
         self.hi = hi.float()
-        span = self.hi - self.lo
-        self.scale = torch.where(span > 1e-8, span, torch.ones_like(span))
+        self.scale = torch.clamp(self.hi - self.lo, min=MIN_SPAN)
+        self.center = 0.5 * (self.lo + self.hi)
 
     @classmethod
     def fit(cls, x: torch.Tensor) -> MinMax:
@@ -24,10 +31,10 @@ class MinMax:
         return MinMax(self.lo.to(device), self.hi.to(device))
 
     def encode(self, x: torch.Tensor) -> torch.Tensor:
-        return 2.0 * (x - self.lo) / self.scale - 1.0
+        return 2.0 * (x - self.center) / self.scale
 
     def decode(self, y: torch.Tensor) -> torch.Tensor:
-        return (y + 1.0) * 0.5 * self.scale + self.lo
+        return 0.5 * y * self.scale + self.center
 
     def state(self) -> dict[str, torch.Tensor]:
         return {"lo": self.lo.cpu(), "hi": self.hi.cpu()}
