@@ -351,6 +351,13 @@ def train(
     obs_steps: Annotated[
         int, typer.Option(min=1, help="Observation history length (paper: 2).")
     ] = 2,
+    lr: Annotated[
+        float,
+        typer.Option(min=0.0, help="Peak learning rate (paper: 1e-4, for a 300x larger model)."),
+    ] = 1e-3,
+    lr_final: Annotated[
+        float, typer.Option(min=0.0, help="Final learning rate of the cosine decay (paper: 1e-5).")
+    ] = 1e-4,
     joint_noise: Annotated[
         float,
         typer.Option(
@@ -382,6 +389,8 @@ def train(
         threads=threads,
         obs_steps=obs_steps,
         joint_noise=joint_noise,
+        lr=lr,
+        lr_final=lr_final,
     )
     r = run_train(data, output, cfg, resume=resume, progress=sys.stderr.isatty())
     if r.interrupted:
