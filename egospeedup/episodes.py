@@ -14,7 +14,7 @@ episode at 0 and end it at T.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -276,56 +276,6 @@ def read_actions(f: h5py.File, path: Path, name: str) -> NDArray[np.floating]:
                 f"actions contain NaN or infinite values (first at step {t}, dim {k}: {a[t, k]}); expected finite numbers",
             )
     return a
-
-
-def check_actions(path: str | Path, names: Sequence[str]) -> None:
-    """Validate every named episode's actions (finite), without keeping them in memory."""
-    path = Path(path)
-    with open_robot_file(path) as f:
-        for name in names:
-            read_actions(f, path, name)
-
-
-def write_robot_file(
-    path: str | Path,
-    episodes: Mapping[str, Mapping[str, object]],
-    *,
-    fps: float = DEFAULT_ROBOT_FPS,
-    phase_names: Sequence[str] | None = None,
-    attrs: Mapping[str, object] | None = None,
-) -> Path:
-    """Write robot episodes in the file contract's layout (atomically).
-
-    Args:
-        path: output HDF5 path.
-        episodes: name -> {"actions": (T, A), "obs": {key: (T, ...)},
-            "phase_boundaries": (P+1,) (optional), any other key: extra dataset}.
-        fps: robot recording rate, stored on ``/data``.
-        phase_names: optional schema names stored on ``/data``.
-        attrs: further attributes for ``/data``.
-    """
-    from egospeedup.atomic import atomic_output
-
-    path = Path(path)
-    with atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
-        data = f.create_group("data")
-        data.attrs["fps"] = float(fps)
-        if phase_names is not None:
-            data.attrs["phase_names"] = np.array(list(phase_names), dtype=h5py.string_dtype())
-        for k, v in (attrs or {}).items():
-            data.attrs[k] = v
-        for name, ep in episodes.items():
-            g = data.create_group(name)
-            for key, value in ep.items():
-                if key == "phase_boundaries":
-                    g.attrs["phase_boundaries"] = np.asarray(value, dtype=np.int64)
-                elif key == "obs":
-                    og = g.create_group("obs")
-                    for ok, ov in value.items():  # type: ignore[union-attr]
-                        og.create_dataset(ok, data=np.asarray(ov))
-                else:
-                    g.create_dataset(key, data=np.asarray(value))
-    return path
 
 
 def _few(names: Sequence[str], n: int = 5) -> str:

@@ -9,7 +9,6 @@ formula in the project: training's nominal chunks (tempo 1) use it too.
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -241,9 +240,3 @@ def retime_file(
         mean_tempo=tempo_sum / max(total_steps, 1),
         padded_fraction=pad_sum / max(total_steps * horizon, 1),
     )
-
-
-def read_provenance(f: h5py.File) -> dict:
-    """The ``retime_provenance`` record of a retimed file (empty when absent)."""
-    raw = f["data"].attrs.get("retime_provenance")
-    return json.loads(raw) if raw is not None else {}

@@ -12,8 +12,6 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from egospeedup.sim import constants as C
-
 
 def down_rotation(yaw: float) -> NDArray[np.float64]:
     """(3, 3) TCP orientation pointing down (-z) with its x axis at ``yaw`` in the table plane."""
@@ -74,8 +72,3 @@ class TcpIK:
             dq = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), e)
             q += np.clip(dq, -0.3, 0.3)
         return q, err_p
-
-
-def joint_speed_ok(q_path: NDArray, dt: float) -> bool:
-    """True when consecutive joint targets stay within the UR5e's speed limit."""
-    return bool(np.all(np.abs(np.diff(q_path, axis=0)) <= C.JOINT_SPEED_LIMIT * dt + 1e-9))

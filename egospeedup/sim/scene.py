@@ -13,7 +13,6 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import mujoco
-import numpy as np
 
 from egospeedup.sim import constants as C
 
@@ -219,12 +218,3 @@ def _add_table(spec: mujoco.MjSpec) -> None:
 def build_model(add_objects: AddObjects | None = None) -> mujoco.MjModel:
     """Compile the scene; the arm actuators come first (6 position, 6 velocity), then the fingers."""
     return build_spec(add_objects).compile()
-
-
-def render_check(model: mujoco.MjModel) -> np.ndarray:  # pragma: no cover - used by hand
-    """Render the workspace camera once (needs MUJOCO_GL=egl or osmesa)."""
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    with mujoco.Renderer(model, 240, 320) as r:
-        r.update_scene(data, camera="workspace")
-        return r.render()
