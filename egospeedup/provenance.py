@@ -41,13 +41,16 @@ def sha256_arrays(arrays: Iterable[tuple[str, np.ndarray]]) -> str:
     return h.hexdigest()
 
 
-def file_record(path: str | Path, content_sha256: str | None = None, scope: str = "") -> dict:
+def file_record(
+    path: str | Path, content_sha256: str | None = None, scope: str = "", sha256: str | None = None
+) -> dict:
     """A fingerprint of an input file.
 
     Files up to 64 MiB are hashed whole (``sha256``). For larger HDF5 inputs a caller
     passes ``content_sha256``, a hash of the data it actually used (e.g. actions and
     phase boundaries), described by ``scope``, so that fingerprinting a multi-GB image
-    dataset does not cost a full read.
+    dataset does not cost a full read. A caller that already hashed the whole file passes
+    ``sha256`` so it is not read again.
     """
     p = Path(path)
     st = p.stat()
@@ -56,7 +59,9 @@ def file_record(path: str | Path, content_sha256: str | None = None, scope: str 
         "size": st.st_size,
         "mtime": _dt.datetime.fromtimestamp(st.st_mtime, _dt.timezone.utc).isoformat(),
     }
-    if st.st_size <= _SMALL_FILE:
+    if sha256 is not None:
+        rec["sha256"] = sha256
+    elif st.st_size <= _SMALL_FILE:
         rec["sha256"] = sha256_file(p)
     if content_sha256 is not None:
         rec["content_sha256"] = content_sha256

@@ -28,7 +28,7 @@ from egospeedup.policy.dataset import ChunkData, load_chunk_data
 from egospeedup.policy.flow import flow_loss, masked_mse, sample
 from egospeedup.policy.network import ChunkDiT, count_parameters
 from egospeedup.policy.normalizer import MinMax
-from egospeedup.provenance import file_record, run_record, to_json
+from egospeedup.provenance import file_record, run_record, sha256_file, to_json
 
 CHECKPOINT = "checkpoint.pt"
 LOG_COLUMNS = ("step", "loss", "val_loss", "lr", "samples_per_s")
@@ -138,12 +138,6 @@ class _Tensors:
         return x1, obs, self.valid[rows]
 
 
-def _data_hash(path: Path) -> str:
-    from egospeedup.provenance import sha256_file
-
-    return sha256_file(path)
-
-
 def train(
     data_path: str | Path,
     run_dir: str | Path,
@@ -173,7 +167,8 @@ def train(
     torch.set_num_threads(max(1, cfg.threads))
 
     data = load_chunk_data(data_path, cfg.obs_keys or None, cfg.obs_steps)
-    data_hash = _data_hash(data_path)
+    data_hash = sha256_file(data_path)  # the file is read once for its hash
+    data_record = file_record(data_path, sha256=data_hash)
     train_idx, val_idx = data.split(cfg.valid_fraction, cfg.seed)
     if len(train_idx) == 0:
         raise InputError(data_path, "", "no training samples after the validation split")
@@ -231,8 +226,8 @@ def train(
     config = {
         "train": cfg.to_dict(),
         "model": {**meta, "parameters": count_parameters(model), "device": str(device)},
-        "data": {**file_record(data_path), "sha256": data_hash},
-        "provenance": run_record("train", cfg.to_dict(), {"data": file_record(data_path)}),
+        "data": data_record,
+        "provenance": run_record("train", cfg.to_dict(), {"data": data_record}),
     }
     run_dir.mkdir(parents=True, exist_ok=True)
     with atomic_output(run_dir / "config.json") as tmp:
