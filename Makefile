@@ -33,6 +33,7 @@ format: install
 
 DEMO_STEPS ?= 4000
 DEMO_TRIALS ?= 10
+VIDEO ?= 0
 
 # The whole pipeline on the bundled Block data, with a small training budget.
 demo: install
@@ -46,7 +47,7 @@ demo: install
 	$(BIN)/egospeedup train data/block/robot.h5 -o $(OUT)/nominal --steps $(DEMO_STEPS) --threads 1 & p1=$$!; \
 	$(BIN)/egospeedup train $(OUT)/egospeedup.h5 -o $(OUT)/egospeedup --steps $(DEMO_STEPS) --threads 1 & p2=$$!; \
 	wait $$p1 && wait $$p2
-	$(BIN)/egospeedup eval $(OUT)/nominal $(OUT)/egospeedup --task block --trials $(DEMO_TRIALS) --workers 2 -o $(OUT)/eval
+	$(BIN)/egospeedup eval $(OUT)/nominal $(OUT)/egospeedup --task block --trials $(DEMO_TRIALS) --workers 2 -o $(OUT)/eval --video $(VIDEO)
 	@echo "demo outputs in $(OUT)/ (table: $(OUT)/eval/table.md)"
 
 TASK ?= block
@@ -65,7 +66,7 @@ experiment: install
 	$(BIN)/egospeedup train $(RUNS)/egospeedup.h5 -o $(RUNS)/egospeedup --steps $(STEPS) --threads 1 & p2=$$!; \
 	wait $$p1 && wait $$p2
 	$(BIN)/egospeedup train $(RUNS)/global2x.h5 -o $(RUNS)/global2x --steps $(STEPS) --threads 2
-	$(BIN)/egospeedup eval $(RUNS)/nominal $(RUNS)/global2x $(RUNS)/egospeedup --task $(TASK) --trials $(TRIALS) --workers 2 -o $(RUNS)/eval
+	$(BIN)/egospeedup eval $(RUNS)/nominal $(RUNS)/global2x $(RUNS)/egospeedup --task $(TASK) --trials $(TRIALS) --workers 2 -o $(RUNS)/eval --video $(VIDEO)
 
 example: install
 	@mkdir -p $(OUT)/example

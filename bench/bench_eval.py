@@ -4,13 +4,17 @@ Trials per minute with 1 and 2 worker processes, the fraction of trial time spen
 policy inference versus physics, and the cost of a trial against its simulated length.
 Targets: a 20-second trial costs well under 20 s on one core; 2 workers give close to 2x.
 
-    .venv/bin/python bench/bench_eval.py RUN_DIR [--task block] [--trials 8]
+    .venv/bin/python bench/bench_eval.py RUN_DIR [--task block] [--trials 8] [--video]
+
+With ``--video``, also the cost of ``eval --video``: one worker renders and encodes every
+trial, and the extra wall time is divided by the frames written.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -25,6 +29,7 @@ def main() -> None:
     ap.add_argument("run", type=Path)
     ap.add_argument("--task", default="block")
     ap.add_argument("--trials", type=int, default=8)
+    ap.add_argument("--video", action="store_true", help="also time eval --video")
     args = ap.parse_args()
     walls = {}
     for workers in (1, 2):
@@ -43,6 +48,20 @@ def main() -> None:
             f"{100 * phys / (inf + phys):.0f} %"
         )
     print(f"parallel speedup with 2 workers: {walls[1] / walls[2]:.2f}x (includes worker start-up)")
+    if args.video:
+        with tempfile.TemporaryDirectory() as tmp:
+            t = time.perf_counter()
+            rep = evaluate_runs(
+                [args.run], args.task, tmp, trials=args.trials, workers=1, video=args.trials
+            )
+            wall = time.perf_counter() - t
+            frames = sum(tr["steps"] + 1 + 10 for tr in rep["trials"])
+            size = sum(f.stat().st_size for f in (Path(tmp) / "videos").iterdir())
+        print(
+            f"--video: {wall:.1f} s wall for {args.trials} trials on 1 worker (+{wall - walls[1]:.1f} s); "
+            f"{1000 * (wall - walls[1]) / frames:.0f} ms per 640x480 frame rendered and encoded; "
+            f"{size / frames / 1e3:.1f} kB per frame"
+        )
 
 
 if __name__ == "__main__":

@@ -460,6 +460,15 @@ def eval_(
             "-o", "--output", help="Report folder (eval.json, table.md, plots).", show_default=False
         ),
     ] = None,
+    video: Annotated[
+        int,
+        typer.Option(
+            min=0,
+            metavar="N",
+            help="Render the first N trials of each run to REPORT_DIR/videos/*.mp4 from the "
+            "workspace camera (offscreen; MUJOCO_GL=egl unless set).",
+        ),
+    ] = 0,
 ) -> None:
     """Evaluate in the MuJoCo UR5e simulation: success rate, execution time, speedup.
 
@@ -478,6 +487,8 @@ def eval_(
     if replay is not None:
         if runs:
             raise UsageError("give either RUN_DIRs or --replay, not both")
+        if video:
+            raise UsageError("--video renders policy trials; it does not apply to --replay")
         report = replay_file(
             replay, task.value, output, limit=episodes, progress=sys.stderr.isatty()
         )
@@ -510,6 +521,7 @@ def eval_(
             workers=workers,
             action_steps=action_steps,
             flow_steps=flow_steps,
+            video=video,
             progress=sys.stderr.isatty(),
         )
         typer.echo(report["table"])
@@ -517,6 +529,11 @@ def eval_(
         typer.echo(
             f"wrote {output}/ (eval.json"
             + ("" if replay is not None else ", table.md, success_time.png, failures.png")
+            + (
+                f", videos/ with {sum(1 for t in report['trials'] if t['video'])} MP4 files"
+                if video
+                else ""
+            )
             + ")"
         )
 

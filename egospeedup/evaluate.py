@@ -9,9 +9,11 @@ retimed chunks would execute. Success and failure come from the task's physics c
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import statistics
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import h5py
@@ -208,6 +210,7 @@ class ClosedLoopTrial:
     steps: int
     inference_s: float
     physics_s: float
+    video: str | None = None
 
 
 def paired_t_test(a: list[float], b: list[float]) -> dict:
@@ -253,19 +256,39 @@ def _worker_init(task: str, run_dirs: list[str], flow_steps: int | None) -> None
     _WORKER["policies"] = [Policy(r, flow_steps=flow_steps) for r in run_dirs]
 
 
-def _run_trial(spec: tuple[int, int, int, dict, int]) -> ClosedLoopTrial:
+def _run_trial(spec: tuple[int, int, int, dict, int, str | None]) -> ClosedLoopTrial:
+    """One closed-loop trial; with a video path, also render it to that MP4 file."""
+    video_path = spec[-1]
+    env = _WORKER["env"]
+    if video_path is None:
+        return _closed_loop(spec, env, None)
+    from egospeedup.video import TrialVideo
+
+    video = TrialVideo(env.model, video_path, fps=1.0 / env.ctrl_dt)
+    try:
+        trial = _closed_loop(spec, env, video)
+    except BaseException:
+        video.abort()
+        raise
+    video.close(trial.success)
+    return replace(trial, video=Path(video_path).name)
+
+
+def _closed_loop(spec: tuple, env, video) -> ClosedLoopTrial:
     import time as _time
     from collections import deque
 
-    run, ci, seed, config, action_steps = spec
-    env, policy = _WORKER["env"], _WORKER["policies"][run]
+    run, ci, seed, config, action_steps, _ = spec
+    policy = _WORKER["policies"][run]
     policy.generator.manual_seed(seed * 1_000_003 + ci)
     obs = env.reset_to(config)
+    if video is not None:
+        video.capture(env.data)
     hist = deque([obs] * policy.obs_steps, maxlen=policy.obs_steps)
     monitor = env.task.monitor(env.data)
     limit = round(env.task.time_limit / env.ctrl_dt)
     confirm = round(CONFIRM_S / env.ctrl_dt)
-    k, first, held, t_inf, t_phys = 0, None, 0, 0.0, 0.0
+    k, first, held, t_inf, t_phys, t_render = 0, None, 0, 0.0, 0.0, 0.0
     done = False
     while k < limit and not done:
         t0 = _time.perf_counter()
@@ -277,6 +300,10 @@ def _run_trial(spec: tuple[int, int, int, dict, int]) -> ClosedLoopTrial:
             hist.append(obs)
             monitor.update()
             k += 1
+            if video is not None:
+                t2 = _time.perf_counter()
+                video.capture(env.data)
+                t_render += _time.perf_counter() - t2
             if env.has_nan():
                 done = True
                 break
@@ -304,7 +331,7 @@ def _run_trial(spec: tuple[int, int, int, dict, int]) -> ClosedLoopTrial:
         None if success else failure,
         k,
         t_inf,
-        t_phys,
+        t_phys - t_render,
     )
 
 
@@ -418,6 +445,7 @@ def evaluate_runs(
     workers: int = 1,
     action_steps: int = 8,
     flow_steps: int | None = None,
+    video: int = 0,
     progress: bool = False,
 ) -> dict:
     """Closed-loop evaluation of trained runs on the task's held-out configurations.
@@ -425,10 +453,20 @@ def evaluate_runs(
     Trials are ``trials`` configurations x ``seeds`` (the policy's sampling seeds), the
     same for every run, so trials pair up. The first run is the reference for speedup and
     the paired t-tests. Results do not depend on ``workers``.
+
+    ``video``: render the first ``video`` trials of each run (in configuration, then seed
+    order) to ``out_dir/videos/<run>_c<config>_s<seed>.mp4`` (see :mod:`egospeedup.video`);
+    rendering does not change the trials.
     """
     import hashlib
     import multiprocessing as mp
+    import shutil
+    import tempfile
 
+    if video:
+        from egospeedup.video import ensure_offscreen_gl
+
+        ensure_offscreen_gl()  # before MuJoCo is imported, here and in the workers
     from tqdm import tqdm
 
     from egospeedup.sim.collect import eval_configs
@@ -443,6 +481,10 @@ def evaluate_runs(
         raise UsageError(f"--workers must be >= 1, got {workers}")
     if action_steps < 1:
         raise UsageError(f"--action-steps must be >= 1, got {action_steps}")
+    if video < 0:
+        raise UsageError(f"--video must be >= 0, got {video}")
+    if video and out_dir is None:
+        raise UsageError("--video needs a report folder: add -o REPORT_DIR")
     seeds = list(seeds) if seeds else [0]
     run_paths = [Path(r) for r in run_dirs]
     if not run_paths:
@@ -458,31 +500,51 @@ def evaluate_runs(
             raise UsageError(
                 f"--action-steps {action_steps} exceeds the policy horizon {model['horizon']} of {r}"
             )
-    configs = eval_configs(task, trials)
-    specs = [
-        (r, ci, s, configs[ci], action_steps)
-        for r in range(len(run_paths))
-        for ci in range(trials)
-        for s in seeds
-    ]
-    args = (task, [str(r) for r in run_paths], flow_steps)
-    results: list[ClosedLoopTrial] = []
-    bar = tqdm(total=len(specs), desc=f"eval {task}", unit="trial", disable=not progress)
-    if workers == 1:
-        _worker_init(*args)
-        for spec in specs:
-            results.append(_run_trial(spec))
-            bar.update(1)
-    else:
-        ctx = mp.get_context("spawn")
-        with ctx.Pool(workers, initializer=_worker_init, initargs=args) as pool:
-            for res in pool.imap(_run_trial, specs, chunksize=1):
-                results.append(res)
-                bar.update(1)
-    bar.close()
     labels = [run_label(r) for r in run_paths]
     if len(set(labels)) < len(labels):
         labels = [str(r) for r in run_paths]
+    staging: Path | None = None
+    made_out = False
+    if video:
+        from egospeedup.video import check_offscreen
+
+        check_offscreen(env.model)
+        made_out = not Path(out_dir).exists()
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=".videos.", suffix=".tmp", dir=out_dir))
+    configs = eval_configs(task, trials)
+    specs = []
+    for r in range(len(run_paths)):
+        for n, (ci, s) in enumerate((ci, s) for ci in range(trials) for s in seeds):
+            path = None
+            if n < video:
+                path = str(staging / f"{_file_label(labels[r])}_c{ci:03d}_s{s}.mp4")
+            specs.append((r, ci, s, configs[ci], action_steps, path))
+    args = (task, [str(r) for r in run_paths], flow_steps)
+    results: list[ClosedLoopTrial] = []
+    bar = tqdm(total=len(specs), desc=f"eval {task}", unit="trial", disable=not progress)
+    try:
+        if workers == 1:
+            _worker_init(*args)
+            for spec in specs:
+                results.append(_run_trial(spec))
+                bar.update(1)
+        else:
+            ctx = mp.get_context("spawn")
+            with ctx.Pool(workers, initializer=_worker_init, initargs=args) as pool:
+                for res in pool.imap(_run_trial, specs, chunksize=1):
+                    results.append(res)
+                    bar.update(1)
+    except BaseException:
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
+            if made_out:
+                with contextlib.suppress(OSError):
+                    Path(out_dir).rmdir()
+        raise
+    finally:
+        bar.close()
+    results = [replace(t, video=f"videos/{t.video}") if t.video is not None else t for t in results]
     aggs = aggregate(results, len(run_paths), env.task.failure_kinds)
     table = format_report(labels, aggs, task)
     report = {
@@ -497,6 +559,7 @@ def evaluate_runs(
                 "confirm_s": CONFIRM_S,
                 "time_limit_s": env.task.time_limit,
                 "workers": workers,
+                "video": video,
             },
             {
                 label: {
@@ -521,7 +584,30 @@ def evaluate_runs(
         from egospeedup.plots import plot_eval
 
         plot_eval(out, labels, aggs, task)
+        if staging is not None:
+            _install_videos(staging, out / "videos")
     return report
+
+
+def _file_label(label: str) -> str:
+    """A run label made safe for a file name."""
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in label).strip(".") or "run"
+
+
+def _install_videos(staging: Path, target: Path) -> None:
+    """Replace ``target`` (the previous videos, if any) by the finished ``staging`` folder."""
+    import shutil
+
+    umask = os.umask(0)
+    os.umask(umask)
+    staging.chmod(0o777 & ~umask)  # mkdtemp made it private
+    old = None
+    if target.exists():
+        old = target.with_name(f".{target.name}.old.{os.getpid()}")
+        os.replace(target, old)
+    os.replace(staging, target)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def _markdown(labels: list[str], aggs: list[dict], task: str) -> str:

@@ -55,3 +55,26 @@ def tiny_robot(path: Path, episodes: dict[str, dict], **data_attrs) -> Path:
                 "x", data=np.zeros((len(ep.get("actions", [0])), 2))
             )
     return path
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory):
+    """A tiny policy trained 20 steps on 2 simulated Block demonstrations (shared)."""
+    from egospeedup.policy.config import TrainConfig
+    from egospeedup.policy.train import train
+    from egospeedup.sim.collect import collect
+
+    tmp = tmp_path_factory.mktemp("ev")
+    collect("block", 2, 1, 3, tmp / "data")
+    cfg = TrainConfig(
+        steps=20,
+        d_model=16,
+        n_layers=1,
+        n_heads=2,
+        checkpoint_every=20,
+        log_every=10,
+        warmup_steps=5,
+        device="cpu",
+    )
+    train(tmp / "data" / "robot.h5", tmp / "run", cfg)
+    return tmp

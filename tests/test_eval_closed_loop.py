@@ -7,7 +7,6 @@ import json
 import pytest
 
 from egospeedup.evaluate import ClosedLoopTrial, aggregate, evaluate_runs, paired_t_test
-from egospeedup.policy.config import TrainConfig
 from egospeedup.policy.train import train
 
 
@@ -40,26 +39,6 @@ def test_aggregate_speedup_and_pairs():
     assert a[1]["t_test_time"]["n"] == 2  # only pairs where both succeeded
     assert a[1]["t_test_success"]["n"] == 3
     assert a[0]["inference_fraction"] == pytest.approx(0.1)
-
-
-@pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory):
-    from egospeedup.sim.collect import collect
-
-    tmp = tmp_path_factory.mktemp("ev")
-    collect("block", 2, 1, 3, tmp / "data")
-    cfg = TrainConfig(
-        steps=20,
-        d_model=16,
-        n_layers=1,
-        n_heads=2,
-        checkpoint_every=20,
-        log_every=10,
-        warmup_steps=5,
-        device="cpu",
-    )
-    train(tmp / "data" / "robot.h5", tmp / "run", cfg)
-    return tmp
 
 
 def test_eval_report_fields_and_reproducibility(tiny_run, cli):
