@@ -22,6 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from egospeedup.evaluate import evaluate_runs
+from egospeedup.video import ensure_offscreen_gl
 
 
 def main() -> None:
@@ -31,6 +32,8 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=8)
     ap.add_argument("--video", action="store_true", help="also time eval --video")
     args = ap.parse_args()
+    if args.video:
+        ensure_offscreen_gl()  # before the first evaluation imports MuJoCo
     walls = {}
     for workers in (1, 2):
         t = time.perf_counter()

@@ -134,7 +134,8 @@ def _renderer(model, height: int, width: int):
     except Exception as e:  # MuJoCo raises plain Exceptions for GL failures
         raise UsageError(
             "--video needs offscreen OpenGL; set MUJOCO_GL=egl or MUJOCO_GL=osmesa "
-            f"before running (MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}): {e}"
+            "before MuJoCo is first imported in the process "
+            f"(MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}): {e}"
         ) from None
 
 
