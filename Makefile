@@ -32,41 +32,44 @@ format: install
 	$(BIN)/ruff check --fix egospeedup tests bench
 
 DEMO_STEPS ?= 4000
-DEMO_TRIALS ?= 10
+DEMO_TRIALS ?= 20
 VIDEO ?= 0
 
-# The whole pipeline on the bundled Block data, with a small training budget.
+# The whole pipeline on the bundled Block data, with a small training budget: Nominal and
+# EgoSpeedUp trained together in one process, then evaluated on the same paired trials.
 demo: install
 	@mkdir -p $(OUT)
+	@date +%s > $(OUT)/.t0
 	$(BIN)/egospeedup tempo data/block/robot.h5 data/block/human.csv -o $(OUT)/tempo.csv --plot $(OUT)/tempo.png
 	$(BIN)/egospeedup retime data/block/robot.h5 --tempo $(OUT)/tempo.csv -o $(OUT)/egospeedup.h5
 	$(BIN)/egospeedup retime data/block/robot.h5 --factor 1 -o $(OUT)/nominal.h5
 	$(BIN)/egospeedup eval --task block --replay $(OUT)/nominal.h5 --episodes 10 -o $(OUT)/replay_nominal
 	$(BIN)/egospeedup eval --task block --replay $(OUT)/egospeedup.h5 --episodes 10 -o $(OUT)/replay_egospeedup
-	rm -rf $(OUT)/nominal $(OUT)/egospeedup
-	$(BIN)/egospeedup train data/block/robot.h5 -o $(OUT)/nominal --steps $(DEMO_STEPS) --threads 1 & p1=$$!; \
-	$(BIN)/egospeedup train $(OUT)/egospeedup.h5 -o $(OUT)/egospeedup --steps $(DEMO_STEPS) --threads 1 & p2=$$!; \
-	wait $$p1 && wait $$p2
-	$(BIN)/egospeedup eval $(OUT)/nominal $(OUT)/egospeedup --task block --trials $(DEMO_TRIALS) --workers 2 -o $(OUT)/eval --video $(VIDEO)
-	@echo "demo outputs in $(OUT)/ (table: $(OUT)/eval/table.md)"
+	rm -rf $(OUT)/runs
+	$(BIN)/egospeedup train $(OUT)/nominal.h5 $(OUT)/egospeedup.h5 -o $(OUT)/runs --steps $(DEMO_STEPS)
+	$(BIN)/egospeedup eval $(OUT)/runs/nominal $(OUT)/runs/egospeedup --task block --trials $(DEMO_TRIALS) --workers 2 -o $(OUT)/eval --video $(VIDEO)
+	@echo "demo outputs in $(OUT)/ (table: $(OUT)/eval/table.md); $$(( $$(date +%s) - $$(cat $(OUT)/.t0) )) s"
 
 TASK ?= block
-STEPS ?= 12000
+STEPS ?= 6000
 TRIALS ?= 50
+SEEDS ?= --seed 0 --seed 1
 RUNS ?= runs/$(TASK)
 
-# The same with the full training budget and more trials, for one task.
+# Nominal, Global 2x and EgoSpeedUp for one task: every method with 2 training seeds, all
+# six policies in one training process, then 50 held-out configurations x 2 training
+# seeds = 100 paired trials per method.
 experiment: install
 	@mkdir -p $(RUNS)
+	@date +%s > $(RUNS)/.t0
 	$(BIN)/egospeedup tempo data/$(TASK)/robot.h5 data/$(TASK)/human.csv -o $(RUNS)/tempo.csv --plot $(RUNS)/tempo.png
-	$(BIN)/egospeedup retime data/$(TASK)/robot.h5 --tempo $(RUNS)/tempo.csv -o $(RUNS)/egospeedup.h5
+	$(BIN)/egospeedup retime data/$(TASK)/robot.h5 --factor 1 -o $(RUNS)/nominal.h5
 	$(BIN)/egospeedup retime data/$(TASK)/robot.h5 --factor 2 -o $(RUNS)/global2x.h5
-	rm -rf $(RUNS)/nominal $(RUNS)/egospeedup $(RUNS)/global2x
-	$(BIN)/egospeedup train data/$(TASK)/robot.h5 -o $(RUNS)/nominal --steps $(STEPS) --threads 1 & p1=$$!; \
-	$(BIN)/egospeedup train $(RUNS)/egospeedup.h5 -o $(RUNS)/egospeedup --steps $(STEPS) --threads 1 & p2=$$!; \
-	wait $$p1 && wait $$p2
-	$(BIN)/egospeedup train $(RUNS)/global2x.h5 -o $(RUNS)/global2x --steps $(STEPS) --threads 2
-	$(BIN)/egospeedup eval $(RUNS)/nominal $(RUNS)/global2x $(RUNS)/egospeedup --task $(TASK) --trials $(TRIALS) --workers 2 -o $(RUNS)/eval --video $(VIDEO)
+	$(BIN)/egospeedup retime data/$(TASK)/robot.h5 --tempo $(RUNS)/tempo.csv -o $(RUNS)/egospeedup.h5
+	rm -rf $(RUNS)/policies
+	$(BIN)/egospeedup train $(RUNS)/nominal.h5 $(RUNS)/global2x.h5 $(RUNS)/egospeedup.h5 -o $(RUNS)/policies --steps $(STEPS) $(SEEDS)
+	$(BIN)/egospeedup eval $(RUNS)/policies/nominal $(RUNS)/policies/global2x $(RUNS)/policies/egospeedup --task $(TASK) --trials $(TRIALS) --workers 2 -o $(RUNS)/eval --video $(VIDEO)
+	@echo "make experiment TASK=$(TASK): $$(( $$(date +%s) - $$(cat $(RUNS)/.t0) )) s"
 
 example: install
 	@mkdir -p $(OUT)/example
@@ -82,8 +85,8 @@ sweep: install
 	$(PY) bench/tempo_sweep.py
 
 data: install
-	$(BIN)/egospeedup collect --task block --robot-demos 80 --human-demos 40 --seed 0 -o data/block
-	$(BIN)/egospeedup collect --task rope --robot-demos 80 --human-demos 40 --seed 0 -o data/rope
+	$(BIN)/egospeedup collect --task block --robot-demos 80 --human-demos 40 --seed 0 --workers 2 -o data/block
+	$(BIN)/egospeedup collect --task rope --robot-demos 80 --human-demos 40 --seed 0 --workers 2 -o data/rope
 
 example-data: install
 	$(PY) -m egospeedup.synthetic data/example

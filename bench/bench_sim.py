@@ -20,9 +20,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from egospeedup.sim.collect import eval_configs
 from egospeedup.sim.demos import HandEnv, run_human_demo, run_robot_demo
 from egospeedup.sim.env import UR5eEnv
+from egospeedup.sim.tasks import eval_configs
 
 
 def main() -> None:

@@ -25,12 +25,10 @@ from egospeedup.evaluate import replay_file
 from egospeedup.retime import retime_file
 from egospeedup.tempotable import TempoConfig, estimate_tempo, write_tempo_table
 
-PHASES = ("approach", "grasp", "manipulate", "release")
-
 
 def phase_table(path: Path, names: list[str], phase: int, factor: float) -> Path:
     with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
+        w = csv.writer(fh, lineterminator="\n")
         w.writerow(["demo", "phase", "tempo"])
         for n in names:
             for p in range(4):
@@ -53,7 +51,7 @@ def main() -> None:
         ]
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)
-            for p, ph in enumerate(PHASES):
+            for p, ph in enumerate(read_robot_index(robot).phase_names):
                 settings.append(
                     (
                         f"{ph} alone {args.phase_factor:g}x",
@@ -85,7 +83,9 @@ def main() -> None:
 
 
 def _kinds(task: str) -> tuple[str, ...]:
-    return {"block": ("picking", "unstable_placement"), "rope": ("grasping", "straightening")}[task]
+    from egospeedup.sim.tasks import TASKS
+
+    return TASKS[task].failure_kinds
 
 
 if __name__ == "__main__":

@@ -213,7 +213,7 @@ def retime(
         factor=factor,
         horizon=horizon,
         robot_phases_path=robot_phases,
-        progress=sys.stderr.isatty(),
+        progress=True,
     )
     typer.echo(
         f"wrote {s.path}: {s.episodes} episodes, {s.steps} steps, method {s.method}, "
@@ -249,7 +249,7 @@ def segment(
         float, typer.Option(help="Object displacement (m) that marks the onset of manipulation.")
     ] = 0.01,
 ) -> None:
-    """Segment robot episodes into approach, grasp, manipulate, release.
+    """Segment robot episodes into four phases: approach, grasp, manipulation, release.
 
     Grasp and release start at the gripper close and open events of the actions (last
     dimension); manipulation starts at the onset of object motion in the observations.
@@ -257,18 +257,17 @@ def segment(
 
     Example: egospeedup segment data/block/robot.h5 -o phases.csv
     """
-    from egospeedup.segment import segment_to_csv
+    from egospeedup.segment import phase_names_of, segment_to_csv
 
     b = segment_to_csv(
         robot, output, object_key=object_key, threshold=threshold, tolerance=tolerance
     )
+    names = phase_names_of(robot)
     lengths = [list(map(int, (v[1:] - v[:-1]))) for v in b.values()]
-    means = [sum(x[p] for x in lengths) / len(lengths) for p in range(4)]
+    means = [sum(x[p] for x in lengths) / len(lengths) for p in range(len(names))]
     typer.echo(
         f"wrote {output}: {len(b)} episodes; mean phase lengths (steps) "
-        + ", ".join(
-            f"{n} {m:.1f}" for n, m in zip(("approach", "grasp", "manipulate", "release"), means)
-        )
+        + ", ".join(f"{n} {m:.1f}" for n, m in zip(names, means))
     )
 
 
@@ -290,6 +289,12 @@ def collect(
     seed: Annotated[
         int, typer.Option(min=0, max=2**31 - 1, help="Seed of the demonstration configurations.")
     ] = 0,
+    workers: Annotated[
+        int,
+        typer.Option(
+            min=1, max=64, help="Processes recording in parallel (same files for any number)."
+        ),
+    ] = 1,
 ) -> None:
     """Record robot (teleoperation-like, 10 Hz) and human (20 Hz) demonstrations in the simulation.
 
@@ -301,13 +306,20 @@ def collect(
     from egospeedup.sim.collect import collect as run_collect
 
     s = run_collect(
-        task.value, robot_demos, human_demos, seed, output, progress=sys.stderr.isatty()
+        task.value, robot_demos, human_demos, seed, output, progress=True, workers=workers
     )
     typer.echo(
         f"wrote {s.robot_path} ({s.robot_kept} robot demos, {s.robot_steps} steps; "
         f"{s.robot_kept}/{s.robot_attempts} attempts kept) and {s.human_path} "
         f"({s.human_kept}/{s.human_attempts} human attempts kept)"
     )
+
+
+class Backbone(str, Enum):
+    """Velocity network of the policy."""
+
+    mlp = "mlp"
+    dit = "dit"
 
 
 class Device(str, Enum):
@@ -321,20 +333,33 @@ class Device(str, Enum):
 @app.command()
 def train(
     data: Annotated[
-        Path,
+        list[Path],
         typer.Argument(
-            help="A retimed file (action_chunks) or a plain robot file (nominal chunks).",
+            help="Retimed files (action_chunks) or plain robot files (nominal chunks); several "
+            "files with the same observation and action sizes train together in one process.",
             show_default=False,
         ),
     ],
     output: Annotated[
-        Path, typer.Option("-o", "--output", help="Run directory to write.", show_default=False)
+        Path,
+        typer.Option(
+            "-o",
+            "--output",
+            help="Run directory to write (with several seeds or files: the folder holding them).",
+            show_default=False,
+        ),
     ],
-    steps: Annotated[int, typer.Option(min=1, help="Optimiser steps.")] = 12_000,
-    batch_size: Annotated[int, typer.Option(min=1, help="Samples per step (paper: 64).")] = 64,
+    steps: Annotated[int, typer.Option(min=1, help="Optimiser steps.")] = 6_000,
+    batch_size: Annotated[int, typer.Option(min=1, help="Samples per step (paper: 64).")] = 256,
     seed: Annotated[
-        int, typer.Option(min=0, help="Seeds split, initialisation, batches and noise.")
-    ] = 0,
+        list[int] | None,
+        typer.Option(
+            min=0,
+            help="Seed of the split, initialisation, batches and noise; repeat it to train one "
+            "policy per seed in one process (OUTPUT/seed<k>/).  [default: 0]",
+            show_default=False,
+        ),
+    ] = None,
     device: Annotated[Device, typer.Option(help="auto picks cuda when present.")] = Device.auto,
     obs_keys: Annotated[
         list[str] | None,
@@ -344,6 +369,9 @@ def train(
             show_default=False,
         ),
     ] = None,
+    backbone: Annotated[
+        Backbone, typer.Option(help="Velocity network: mlp (fast on a CPU) or dit (as the paper).")
+    ] = Backbone.mlp,
     checkpoint_every: Annotated[
         int, typer.Option(min=1, help="Save a checkpoint every K steps.")
     ] = 1000,
@@ -353,11 +381,19 @@ def train(
     ] = 2,
     lr: Annotated[
         float,
-        typer.Option(min=0.0, help="Peak learning rate (paper: 1e-4, for a 300x larger model)."),
+        typer.Option(min=0.0, help="Peak learning rate (paper: 1e-4, for a far larger model)."),
     ] = 1e-3,
     lr_final: Annotated[
         float, typer.Option(min=0.0, help="Final learning rate of the cosine decay (paper: 1e-5).")
     ] = 1e-4,
+    consistency: Annotated[
+        float,
+        typer.Option(
+            min=0.0,
+            max=1.0,
+            help="Share of each batch on ManiFlow's consistency objective (0: off).",
+        ),
+    ] = 0.0,
     joint_noise: Annotated[
         float,
         typer.Option(
@@ -365,43 +401,63 @@ def train(
         ),
     ] = 0.0,
     resume: Annotated[
-        bool, typer.Option("--resume", help="Continue the run in OUTPUT from its checkpoint.")
+        bool, typer.Option("--resume", help="Continue the run(s) in OUTPUT from their checkpoints.")
     ] = False,
 ) -> None:
-    """Train the flow-matching action-chunk policy (compact ManiFlow) on a robot file.
+    """Train the flow-matching action-chunk policy (compact ManiFlow) on robot files.
 
-    Inputs: the last 2 low-dimensional observation steps; output: an action chunk of H
-    actions. Writes config.json, checkpoint.pt (EMA weights, normaliser), train_log.csv
-    and loss.png to OUTPUT. Ctrl-C saves a checkpoint; --resume continues it.
+    Inputs: the last 2 low-dimensional observation steps; output: a chunk of H actions.
+    Writes config.json, checkpoint.pt (EMA weights, normaliser), train_log.csv and
+    loss.png to each run directory. Several seeds (--seed 0 --seed 1) or files train
+    together in one process, each exactly as it would alone, into OUTPUT/seed<k>/ or
+    OUTPUT/<file stem>[/seed<k>]/. Ctrl-C saves the checkpoints; --resume continues them.
 
-    Example: egospeedup train retimed.h5 -o runs/egospeedup --steps 20000
+    Example: egospeedup train retimed.h5 -o runs/egospeedup --seed 0 --seed 1
     """
     from egospeedup.policy.config import TrainConfig
-    from egospeedup.policy.train import train as run_train
+    from egospeedup.policy.train import MemberSpec, train_group
 
-    cfg = TrainConfig(
-        steps=steps,
-        batch_size=batch_size,
-        seed=seed,
-        device=device.value,
-        obs_keys=list(obs_keys or []),
-        checkpoint_every=checkpoint_every,
-        threads=threads,
-        obs_steps=obs_steps,
-        joint_noise=joint_noise,
-        lr=lr,
-        lr_final=lr_final,
-    )
-    r = run_train(data, output, cfg, resume=resume, progress=sys.stderr.isatty())
-    if r.interrupted:
+    seeds = list(dict.fromkeys(seed or [0]))
+    stems = [d.stem for d in data]
+    if len(set(stems)) < len(stems):
+        raise UsageError("the data files must have distinct names (each gets OUTPUT/<name>/)")
+    specs = []
+    for d in data:
+        base = output / d.stem if len(data) > 1 else output
+        for s in seeds:
+            run = base / f"seed{s}" if len(seeds) > 1 else base
+            cfg = TrainConfig(
+                steps=steps,
+                batch_size=batch_size,
+                seed=s,
+                device=device.value,
+                obs_keys=list(obs_keys or []),
+                backbone=backbone.value,
+                checkpoint_every=checkpoint_every,
+                threads=threads,
+                obs_steps=obs_steps,
+                joint_noise=joint_noise,
+                consistency_fraction=consistency,
+                lr=lr,
+                lr_final=lr_final,
+            )
+            specs.append(MemberSpec(d, run, cfg))
+    results = train_group(specs, resume=resume, progress=True)
+    if results[0].interrupted:
         typer.echo(
-            f"interrupted at step {r.step}; checkpoint saved in {r.run_dir} (continue with --resume)"
+            f"interrupted at step {results[0].step}; checkpoints saved in {output} "
+            "(continue with --resume)"
         )
         raise typer.Exit(130)
-    val = "-" if r.val_loss is None else f"{r.val_loss:.4f}"
+    for r in results:
+        val = "-" if r.val_loss is None else f"{r.val_loss:.4f}"
+        typer.echo(
+            f"wrote {r.run_dir}: {r.step} steps, {r.parameters:,} parameters, loss "
+            f"{r.final_loss:.4f}, validation loss {val}"
+        )
     typer.echo(
-        f"wrote {r.run_dir}: {r.step} steps, {r.parameters:,} parameters, loss {r.final_loss:.4f}, "
-        f"validation loss {val}, {r.samples_per_s:.0f} samples/s"
+        f"{len(results)} polic{'y' if len(results) == 1 else 'ies'} in one process: "
+        f"{results[0].samples_per_s * len(results):.0f} samples/s in all"
     )
 
 
@@ -410,7 +466,8 @@ def eval_(
     runs: Annotated[
         list[Path] | None,
         typer.Argument(
-            help="Run directories from `egospeedup train`; the first is the reference (Nominal).",
+            help="Methods: run directories from `egospeedup train`, or folders of them (training "
+            "seeds, pooled as one method); the first is the reference (Nominal).",
             show_default=False,
         ),
     ] = None,
@@ -469,6 +526,21 @@ def eval_(
             "workspace camera (offscreen; MUJOCO_GL=egl unless set).",
         ),
     ] = 0,
+    gripper_hysteresis: Annotated[
+        bool,
+        typer.Option(
+            "--gripper-hysteresis/--no-gripper-hysteresis",
+            help="Decode the gripper command as open/closed with hysteresis (close above 0.6, "
+            "open below 0.4), the same for every run.",
+        ),
+    ] = True,
+    allow_incomplete: Annotated[
+        bool,
+        typer.Option(
+            "--allow-incomplete",
+            help="Evaluate runs whose training stopped before its configured steps (warns).",
+        ),
+    ] = False,
 ) -> None:
     """Evaluate in the MuJoCo UR5e simulation: success rate, execution time, speedup.
 
@@ -489,9 +561,7 @@ def eval_(
             raise UsageError("give either RUN_DIRs or --replay, not both")
         if video:
             raise UsageError("--video renders policy trials; it does not apply to --replay")
-        report = replay_file(
-            replay, task.value, output, limit=episodes, progress=sys.stderr.isatty()
-        )
+        report = replay_file(replay, task.value, output, limit=episodes, progress=True)
         s = report["summary"]
         rows = [
             [
@@ -512,6 +582,10 @@ def eval_(
     else:
         if not runs:
             raise UsageError("give one or more RUN_DIRs (or --replay RETIMED.h5)")
+        if output is None:
+            import time
+
+            output = Path("out") / "eval" / f"{task.value}-{time.strftime('%Y%m%d-%H%M%S')}"
         report = evaluate_runs(
             runs,
             task.value,
@@ -522,7 +596,9 @@ def eval_(
             action_steps=action_steps,
             flow_steps=flow_steps,
             video=video,
-            progress=sys.stderr.isatty(),
+            gripper_hysteresis=gripper_hysteresis,
+            allow_incomplete=allow_incomplete,
+            progress=True,
         )
         typer.echo(report["table"])
     if output is not None:

@@ -25,3 +25,52 @@ def format_table(header: Sequence[str], rows: Sequence[Sequence[object]], title:
     out += [line(cells[0]), "  ".join("-" * w for w in widths)]
     out += [line(r) for r in cells[1:]]
     return "\n".join(out)
+
+
+class _LineProgress:
+    """Progress for logs: one line on stderr every ``step`` percent (no terminal needed)."""
+
+    def __init__(self, total: int, desc: str, unit: str, step: int = 10) -> None:
+        self.total, self.desc, self.unit, self.step = max(total, 1), desc, unit, step
+        self.n = 0
+        self._next = step
+
+    def update(self, k: int = 1) -> None:
+        import sys
+
+        self.n += k
+        pct = 100 * self.n // self.total
+        if pct >= self._next or self.n == self.total:
+            print(f"{self.desc}: {self.n}/{self.total} {self.unit}s ({pct}%)", file=sys.stderr)
+            while self._next <= pct:
+                self._next += self.step
+
+    def set_postfix_str(self, s: str) -> None:  # tqdm's API; lines carry no postfix
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+class progress_bar:
+    """A progress bar on stderr: tqdm on a terminal, a line every 10 % otherwise (so logs
+    under nohup or CI show progress), nothing when ``enabled`` is false."""
+
+    def __init__(self, total: int, desc: str, unit: str = "it", enabled: bool = True) -> None:
+        import sys
+
+        if not enabled:
+            self.bar = _LineProgress(total, desc, unit, step=1000)
+            self.bar.update = lambda k=1: None
+        elif sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=desc, unit=unit)
+        else:
+            self.bar = _LineProgress(total, desc, unit)
+
+    def __enter__(self):
+        return self.bar
+
+    def __exit__(self, *exc) -> None:
+        self.bar.close()

@@ -100,7 +100,7 @@ def episode_names(data: h5py.Group) -> list[str]:
     return sorted((k for k, v in data.items() if isinstance(v, h5py.Group)), key=natural_key)
 
 
-def _decode_names(raw: object) -> tuple[str, ...]:
+def decode_names(raw: object) -> tuple[str, ...]:
     arr = np.atleast_1d(np.asarray(raw))
     return tuple(x.decode() if isinstance(x, bytes) else str(x) for x in arr.tolist())
 
@@ -159,7 +159,7 @@ def read_robot_index(
         if not np.isfinite(fps) or fps <= 0:
             raise InputError(path, "/data", f"attribute fps must be a positive number, got {fps}")
         phase_names = (
-            _decode_names(data.attrs["phase_names"]) if "phase_names" in data.attrs else None
+            decode_names(data.attrs["phase_names"]) if "phase_names" in data.attrs else None
         )
         names = episode_names(data)
         if not names:

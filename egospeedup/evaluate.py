@@ -148,8 +148,7 @@ def replay_file(
         InputError: a file without ``action_chunks``/``tempo``/``states``, an action size
             other than the UR5e's, or states that do not fit the task's model.
     """
-    from tqdm import tqdm
-
+    from egospeedup.display import progress_bar
     from egospeedup.sim.env import UR5eEnv
 
     path = Path(path)
@@ -158,8 +157,11 @@ def replay_file(
     names = _check_replay_file(path, task)[:limit]
     env = UR5eEnv(task)
     records = []
-    with open_robot_file(path) as f:
-        for name in tqdm(names, desc=f"replay {task}", unit="ep", disable=not progress):
+    with (
+        open_robot_file(path) as f,
+        progress_bar(len(names), f"replay {task}", "ep", progress) as bar,
+    ):
+        for name in names:
             g = f["data"][name]
             states = g["states"]
             if states.ndim != 2 or states.shape[1] != env.get_state().shape[0]:
@@ -171,6 +173,7 @@ def replay_file(
                 )
             rec = replay_episode(env, read_actions(f, path, name), g["tempo"][()], states[0], name)
             records.append(rec)
+            bar.update(1)
         retime_prov = f["data"].attrs.get("retime_provenance")
     report = {
         "provenance": run_record(
@@ -199,7 +202,13 @@ CONFIRM_S = 0.5
 
 @dataclass
 class ClosedLoopTrial:
-    """One closed-loop trial of one run on one evaluation configuration and seed."""
+    """One closed-loop trial of one method on one evaluation configuration.
+
+    ``run`` is the method's index, ``member`` the index of its training seed (run
+    directory), ``seed`` the sampling seed; trials of different methods with the same
+    (config, member, seed) are paired. ``timed_out``: the trial reached the time limit
+    (it still counts as a failure of the phase it was in).
+    """
 
     run: int
     config: int
@@ -211,6 +220,29 @@ class ClosedLoopTrial:
     inference_s: float
     physics_s: float
     video: str | None = None
+    member: int = 0
+    timed_out: bool = False
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """What one trial runs: method ``run``, its run directory ``member``, configuration
+    index and dict, sampling seed, and an MP4 path to render to (or None)."""
+
+    run: int
+    member: int
+    config: int
+    config_dict: dict
+    seed: int
+    video_path: str | None = None
+
+
+@dataclass(frozen=True)
+class Method:
+    """A method under evaluation: a label and its run directories (one per training seed)."""
+
+    label: str
+    runs: tuple[Path, ...]
 
 
 def paired_t_test(a: list[float], b: list[float]) -> dict:
@@ -243,114 +275,115 @@ def paired_t_test(a: list[float], b: list[float]) -> dict:
 
 
 _WORKER: dict = {}
+"""The evaluation worker's simulation and policies (made once per process by _worker_init)."""
 
 
-def _worker_init(task: str, run_dirs: list[str], flow_steps: int | None) -> None:
+def _worker_init(
+    task: str, methods: list[list[str]], flow_steps: int | None, action_steps: int, hysteresis: bool
+) -> None:
     import torch
 
-    from egospeedup.policy.policy import Policy
+    from egospeedup.policy.policy import GripperDecoder, Policy
+    from egospeedup.sim import constants as C
     from egospeedup.sim.env import UR5eEnv
 
     torch.set_num_threads(1)
     _WORKER["env"] = UR5eEnv(task)
-    _WORKER["policies"] = [Policy(r, flow_steps=flow_steps) for r in run_dirs]
+    grip = GripperDecoder(index=C.GRIPPER_ACTION) if hysteresis else None
+    _WORKER["policies"] = [
+        [Policy(r, flow_steps=flow_steps, action_steps=action_steps, gripper=grip) for r in runs]
+        for runs in methods
+    ]
 
 
-def _run_trial(spec: tuple[int, int, int, dict, int, str | None]) -> ClosedLoopTrial:
+def _run_trial(spec: TrialSpec) -> ClosedLoopTrial:
     """One closed-loop trial; with a video path, also render it to that MP4 file."""
-    video_path = spec[-1]
     env = _WORKER["env"]
-    if video_path is None:
+    if spec.video_path is None:
         return _closed_loop(spec, env, None)
     from egospeedup.video import TrialVideo
 
-    video = TrialVideo(env.model, video_path, fps=1.0 / env.ctrl_dt)
+    video = TrialVideo(env.model, spec.video_path, fps=1.0 / env.ctrl_dt)
     try:
         trial = _closed_loop(spec, env, video)
     except BaseException:
         video.abort()
         raise
     video.close(trial.success)
-    return replace(trial, video=Path(video_path).name)
+    return replace(trial, video=Path(spec.video_path).name)
 
 
-def _closed_loop(spec: tuple, env, video) -> ClosedLoopTrial:
+def _closed_loop(spec: TrialSpec, env, video) -> ClosedLoopTrial:
+    """Reset to the configuration, then ``policy.act(obs)`` -> ``env.step`` at 10 Hz until
+    the success has held ``CONFIRM_S`` or the task's time limit."""
     import time as _time
-    from collections import deque
 
-    run, ci, seed, config, action_steps, _ = spec
-    policy = _WORKER["policies"][run]
-    policy.generator.manual_seed(seed * 1_000_003 + ci)
-    obs = env.reset_to(config)
+    policy = _WORKER["policies"][spec.run][spec.member]
+    policy.reset(seed=spec.seed * 1_000_003 + spec.config)
+    obs = env.reset_to(spec.config_dict)
     if video is not None:
         video.capture(env.data)
-    hist = deque([obs] * policy.obs_steps, maxlen=policy.obs_steps)
     monitor = env.task.monitor(env.data)
     limit = round(env.task.time_limit / env.ctrl_dt)
     confirm = round(CONFIRM_S / env.ctrl_dt)
     k, first, held, t_inf, t_phys, t_render = 0, None, 0, 0.0, 0.0, 0.0
-    done = False
-    while k < limit and not done:
+    while k < limit:
         t0 = _time.perf_counter()
-        chunk = policy.predict(list(hist))
+        action = policy.act(obs)
         t1 = _time.perf_counter()
+        obs = env.step(action)
+        monitor.update()
+        k += 1
+        t2 = _time.perf_counter()
         t_inf += t1 - t0
-        for a in chunk[:action_steps]:
-            obs = env.step(a)
-            hist.append(obs)
-            monitor.update()
-            k += 1
-            if video is not None:
-                t2 = _time.perf_counter()
-                video.capture(env.data)
-                t_render += _time.perf_counter() - t2
-            if env.has_nan():
-                done = True
+        t_phys += t2 - t1
+        if video is not None:
+            video.capture(env.data)
+            t_render += _time.perf_counter() - t2
+        if env.has_nan():
+            break
+        if monitor.success():
+            first = k if first is None else first
+            held += 1
+            if held >= confirm:
                 break
-            if monitor.success():
-                first = k if first is None else first
-                held += 1
-                if held >= confirm:
-                    done = True
-                    break
-            else:
-                first, held = None, 0
-            if k >= limit:
-                break
-        t_phys += _time.perf_counter() - t1
+        else:
+            first, held = None, 0
     success, failure = monitor.outcome()
     success = success and first is not None and held >= confirm
     if not success and failure is None:
         failure = "timeout"
     return ClosedLoopTrial(
-        run,
-        ci,
-        seed,
+        spec.run,
+        spec.config,
+        spec.seed,
         bool(success),
         round(first * env.ctrl_dt, 4) if success else None,
         None if success else failure,
         k,
         t_inf,
-        t_phys - t_render,
+        t_phys,
+        member=spec.member,
+        timed_out=not success and k >= limit,
     )
 
 
-def check_run_for_task(run_dir: Path, task: str, env_dims: dict[str, int]) -> None:
-    """A run's observation keys and sizes, and its action size, must fit the task's environment.
+def check_run_for_task(
+    run_dir: Path, task: str, env_dims: dict[str, int], allow_incomplete: bool = False
+) -> dict:
+    """A run's observation keys and sizes, and its action size, must fit the task's
+    environment, and its checkpoint must have trained all its configured steps.
 
     ``env_dims``: observation key -> size, as the task's environment produces them.
+    Returns ``{"trained_steps", "steps", "data_sha256"}`` for the report.
     """
-    from egospeedup.policy.train import CHECKPOINT
+    import torch
+
+    from egospeedup.policy.checkpoint import CHECKPOINT, read_run_config
     from egospeedup.sim import constants as C
 
-    cfg_path = run_dir / "config.json"
-    if not (run_dir / CHECKPOINT).is_file() or not cfg_path.is_file():
-        raise InputError(
-            run_dir,
-            "",
-            f"has no {CHECKPOINT} and config.json; expected a run directory from `egospeedup train`",
-        )
-    model = json.loads(cfg_path.read_text())["model"]
+    config = read_run_config(run_dir)
+    model = config["model"]
     if model["action_dim"] != C.ACTION_DIM:
         raise InputError(
             run_dir,
@@ -372,6 +405,41 @@ def check_run_for_task(run_dir: Path, task: str, env_dims: dict[str, int]) -> No
                 "",
                 f"the policy expects obs/{k} of size {dim}; the {task} task gives {env_dims[k]}",
             )
+    steps = int(config["train"]["steps"])
+    trained = int(torch.load(run_dir / CHECKPOINT, map_location="cpu", weights_only=True)["step"])
+    if trained < steps:
+        if not allow_incomplete:
+            raise InputError(
+                run_dir,
+                "",
+                f"its checkpoint stopped at step {trained} of {steps} (interrupted training); "
+                "finish it with `egospeedup train --resume`, or pass --allow-incomplete",
+            )
+        import sys
+
+        print(
+            f"egospeedup eval: warning: {run_dir} trained {trained} of {steps} steps",
+            file=sys.stderr,
+        )
+    return {"trained_steps": trained, "steps": steps, "data_sha256": config["data"].get("sha256")}
+
+
+def expand_method(path: Path) -> Method:
+    """A run directory is a method of one run; a folder of run directories (``seed0/``,
+    ``seed1/``, ... from ``train --seed`` given several times) is one method pooling them."""
+    from egospeedup.phases import natural_key
+    from egospeedup.policy.checkpoint import CONFIG, read_run_config
+
+    label = path.name or str(path)
+    if path.is_dir() and not (path / CONFIG).is_file():
+        subs = sorted(
+            (d for d in path.iterdir() if d.is_dir() and (d / CONFIG).is_file()),
+            key=lambda d: natural_key(d.name),
+        )
+        if subs:
+            return Method(label, tuple(subs))
+    read_run_config(path)  # one clear error when it is neither
+    return Method(label, (path,))
 
 
 def run_label(run_dir: Path) -> str:
@@ -381,13 +449,15 @@ def run_label(run_dir: Path) -> str:
 def aggregate(
     trials: list[ClosedLoopTrial], n_runs: int, failure_kinds: tuple[str, ...]
 ) -> list[dict]:
-    """Per run: success, mean/median successful time, speedup and paired tests vs run 0."""
+    """Per method: success, mean/median successful time, speedup and paired tests vs
+    method 0. Trials pair by (configuration, training-seed index, sampling seed)."""
     by_run = [[t for t in trials if t.run == r] for r in range(n_runs)]
-    key = lambda t: (t.config, t.seed)
+    key = lambda t: (t.config, t.member, t.seed)
     ref = {key(t): t for t in by_run[0]}
     out = []
     for r, ts in enumerate(by_run):
         agg = summarize(ts, failure_kinds)
+        agg["timeouts"] = sum(t.timed_out for t in ts)
         ref_mean = out[0]["mean_time"] if out else agg["mean_time"]
         agg["speedup"] = (ref_mean / agg["mean_time"]) if ref_mean and agg["mean_time"] else None
         if r > 0:
@@ -446,17 +516,25 @@ def evaluate_runs(
     action_steps: int = 8,
     flow_steps: int | None = None,
     video: int = 0,
+    gripper_hysteresis: bool = True,
+    allow_incomplete: bool = False,
     progress: bool = False,
 ) -> dict:
-    """Closed-loop evaluation of trained runs on the task's held-out configurations.
+    """Closed-loop evaluation of trained methods on the task's held-out configurations.
 
-    Trials are ``trials`` configurations x ``seeds`` (the policy's sampling seeds), the
-    same for every run, so trials pair up. The first run is the reference for speedup and
-    the paired t-tests. Results do not depend on ``workers``.
+    Each entry of ``run_dirs`` is a method: a run directory, or a folder of run
+    directories (training seeds) pooled as one method. Its trials are ``trials``
+    configurations x its training seeds x ``seeds`` (the policy's sampling seeds), the
+    same for every method, so trials pair up by (configuration, training-seed index,
+    sampling seed). The first method is the reference for speedup and the paired
+    t-tests. Results do not depend on ``workers``. Execution is identical for every
+    method: ``action_steps`` actions per predicted chunk, and with
+    ``gripper_hysteresis`` the gripper command decoded open/closed with hysteresis
+    (:class:`egospeedup.policy.policy.GripperDecoder`).
 
-    ``video``: render the first ``video`` trials of each run (in configuration, then seed
-    order) to ``out_dir/videos/<run>_c<config>_s<seed>.mp4`` (see :mod:`egospeedup.video`);
-    rendering does not change the trials.
+    ``video``: render the first ``video`` trials of each method (in configuration, then
+    seed order) to ``out_dir/videos/<method>_c<config>_s<seed>.mp4`` (see
+    :mod:`egospeedup.video`); rendering does not change the trials.
     """
     import hashlib
     import multiprocessing as mp
@@ -467,11 +545,9 @@ def evaluate_runs(
         from egospeedup.video import ensure_offscreen_gl
 
         ensure_offscreen_gl()  # before MuJoCo is imported, here and in the workers
-    from tqdm import tqdm
-
-    from egospeedup.sim.collect import eval_configs
+    from egospeedup.display import progress_bar
     from egospeedup.sim.env import UR5eEnv
-    from egospeedup.sim.tasks import TASKS
+    from egospeedup.sim.tasks import TASKS, eval_configs
 
     if task not in TASKS:
         raise UsageError(f"unknown task {task!r}; expected one of {', '.join(TASKS)}")
@@ -486,23 +562,25 @@ def evaluate_runs(
     if video and out_dir is None:
         raise UsageError("--video needs a report folder: add -o REPORT_DIR")
     seeds = list(seeds) if seeds else [0]
-    run_paths = [Path(r) for r in run_dirs]
-    if not run_paths:
+    if not run_dirs:
         raise UsageError("give at least one RUN_DIR")
+    methods = [expand_method(Path(r)) for r in run_dirs]
     env = UR5eEnv(task)
     env_dims = {
         k: int(np.asarray(v).size) for k, v in env.reset_to(eval_configs(task, 1)[0]).items()
     }
-    for r in run_paths:
-        check_run_for_task(r, task, env_dims)
-        model = json.loads((r / "config.json").read_text())["model"]
-        if model["horizon"] < action_steps:
-            raise UsageError(
-                f"--action-steps {action_steps} exceeds the policy horizon {model['horizon']} of {r}"
-            )
-    labels = [run_label(r) for r in run_paths]
+    run_info = {}
+    for m in methods:
+        for r in m.runs:
+            run_info[str(r)] = check_run_for_task(r, task, env_dims, allow_incomplete)
+            model = json.loads((r / "config.json").read_text())["model"]
+            if model["horizon"] < action_steps:
+                raise UsageError(
+                    f"--action-steps {action_steps} exceeds the policy horizon {model['horizon']} of {r}"
+                )
+    labels = [m.label for m in methods]
     if len(set(labels)) < len(labels):
-        labels = [str(r) for r in run_paths]
+        labels = [str(r) for r in run_dirs]
     staging: Path | None = None
     made_out = False
     if video:
@@ -514,27 +592,35 @@ def evaluate_runs(
         staging = Path(tempfile.mkdtemp(prefix=".videos.", suffix=".tmp", dir=out_dir))
     configs = eval_configs(task, trials)
     specs = []
-    for r in range(len(run_paths)):
-        for n, (ci, s) in enumerate((ci, s) for ci in range(trials) for s in seeds):
+    for r, m in enumerate(methods):
+        order = [(ci, j, s) for ci in range(trials) for j in range(len(m.runs)) for s in seeds]
+        for n, (ci, j, s) in enumerate(order):
             path = None
             if n < video:
-                path = str(staging / f"{_file_label(labels[r])}_c{ci:03d}_s{s}.mp4")
-            specs.append((r, ci, s, configs[ci], action_steps, path))
-    args = (task, [str(r) for r in run_paths], flow_steps)
+                tag = f"_t{j}" if len(m.runs) > 1 else ""
+                path = str(staging / f"{_file_label(labels[r])}{tag}_c{ci:03d}_s{s}.mp4")
+            specs.append(TrialSpec(r, j, ci, configs[ci], s, path))
+    args = (
+        task,
+        [[str(x) for x in m.runs] for m in methods],
+        flow_steps,
+        action_steps,
+        gripper_hysteresis,
+    )
     results: list[ClosedLoopTrial] = []
-    bar = tqdm(total=len(specs), desc=f"eval {task}", unit="trial", disable=not progress)
     try:
-        if workers == 1:
-            _worker_init(*args)
-            for spec in specs:
-                results.append(_run_trial(spec))
-                bar.update(1)
-        else:
-            ctx = mp.get_context("spawn")
-            with ctx.Pool(workers, initializer=_worker_init, initargs=args) as pool:
-                for res in pool.imap(_run_trial, specs, chunksize=1):
-                    results.append(res)
+        with progress_bar(len(specs), f"eval {task}", "trial", progress) as bar:
+            if workers == 1:
+                _worker_init(*args)
+                for spec in specs:
+                    results.append(_run_trial(spec))
                     bar.update(1)
+            else:
+                ctx = mp.get_context("spawn")
+                with ctx.Pool(workers, initializer=_worker_init, initargs=args) as pool:
+                    for res in pool.imap(_run_trial, specs, chunksize=1):
+                        results.append(res)
+                        bar.update(1)
     except BaseException:
         if staging is not None:
             shutil.rmtree(staging, ignore_errors=True)
@@ -542,10 +628,8 @@ def evaluate_runs(
                 with contextlib.suppress(OSError):
                     Path(out_dir).rmdir()
         raise
-    finally:
-        bar.close()
     results = [replace(t, video=f"videos/{t.video}") if t.video is not None else t for t in results]
-    aggs = aggregate(results, len(run_paths), env.task.failure_kinds)
+    aggs = aggregate(results, len(methods), env.task.failure_kinds)
     table = format_report(labels, aggs, task)
     report = {
         "provenance": run_record(
@@ -556,6 +640,7 @@ def evaluate_runs(
                 "seeds": seeds,
                 "action_steps": action_steps,
                 "flow_steps": flow_steps,
+                "gripper_hysteresis": gripper_hysteresis,
                 "confirm_s": CONFIRM_S,
                 "time_limit_s": env.task.time_limit,
                 "workers": workers,
@@ -563,15 +648,24 @@ def evaluate_runs(
             },
             {
                 label: {
-                    "run_dir": str(r),
-                    "checkpoint_sha256": hashlib.sha256(
-                        (r / "checkpoint.pt").read_bytes()
-                    ).hexdigest(),
+                    "runs": [
+                        {
+                            "run_dir": str(r),
+                            **run_info[str(r)],
+                            "checkpoint_sha256": hashlib.sha256(
+                                (r / "checkpoint.pt").read_bytes()
+                            ).hexdigest(),
+                        }
+                        for r in m.runs
+                    ]
                 }
-                for label, r in zip(labels, run_paths)
+                for label, m in zip(labels, methods)
             },
         ),
-        "runs": [{"label": label, **agg} for label, agg in zip(labels, aggs)],
+        "runs": [
+            {"label": label, "run_dirs": [str(r) for r in m.runs], **agg}
+            for label, m, agg in zip(labels, methods, aggs)
+        ],
         "trials": [{**asdict(t), "run": labels[t.run]} for t in results],
         "table": table,
     }

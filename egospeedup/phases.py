@@ -192,7 +192,7 @@ def write_phase_table(
     """Write a phase table atomically (``phase`` as names when given, else indices)."""
     path = Path(path)
     with atomic_output(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
+        w = csv.writer(fh, lineterminator="\n")
         w.writerow(PHASE_COLUMNS)
         for demo, b in boundaries.items():
             b = [int(x) for x in b]

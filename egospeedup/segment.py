@@ -23,7 +23,18 @@ from egospeedup.phases import (
     write_phase_table,
 )
 
-PHASE_NAMES: tuple[str, ...] = ("approach", "grasp", "manipulate", "release")
+GENERIC_PHASE_NAMES: tuple[str, ...] = ("approach", "grasp", "manipulate", "release")
+"""Names of the four segmented phases for a file without ``/data`` ``phase_names``."""
+
+
+def phase_names_of(robot_path: str | Path) -> tuple[str, ...]:
+    """The robot file's ``/data`` ``phase_names`` when it has four, else the generic names."""
+    from egospeedup.episodes import decode_names
+
+    with open_robot_file(Path(robot_path)) as f:
+        attrs = f["data"].attrs
+        names = decode_names(attrs["phase_names"]) if "phase_names" in attrs else None
+    return tuple(names) if names and len(names) == 4 else GENERIC_PHASE_NAMES
 
 
 def _object_key(obs, path: Path, name: str, key: str | None) -> str:
@@ -102,5 +113,5 @@ def segment_to_csv(robot_path: str | Path, out_path: str | Path, **kwargs) -> di
     """Segment a robot file and write the phase table CSV (phase names as the schema)."""
     check_output_path(out_path, [robot_path])
     boundaries = segment_file(robot_path, **kwargs)
-    write_phase_table(out_path, boundaries, PHASE_NAMES)
+    write_phase_table(out_path, boundaries, phase_names_of(robot_path))
     return boundaries

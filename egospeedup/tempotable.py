@@ -201,7 +201,7 @@ def write_tempo_table(path: str | Path, result: TempoResult) -> Path:
     sidecar = path.with_name(path.name + ".json")
     with atomic_output(path) as tmp, atomic_output(sidecar) as tmp_meta:
         with open(tmp, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
+            w = csv.writer(fh, lineterminator="\n")
             w.writerow(TEMPO_COLUMNS)
             for e, name in enumerate(result.episodes):
                 b = result.boundaries[e]

@@ -68,9 +68,8 @@ def tiny_run(tmp_path_factory):
     collect("block", 2, 1, 3, tmp / "data")
     cfg = TrainConfig(
         steps=20,
-        d_model=16,
-        n_layers=1,
-        n_heads=2,
+        mlp_width=32,
+        mlp_layers=1,
         checkpoint_every=20,
         log_every=10,
         warmup_steps=5,

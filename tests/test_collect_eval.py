@@ -41,7 +41,7 @@ def collected(tmp_path_factory):
 def test_collect_writes_the_contract(collected):
     idx = read_robot_index(collected / "robot.h5")
     assert idx.names == ["demo_0", "demo_1", "demo_2"] and idx.fps == 10.0
-    assert idx.phase_names == ("approach", "grasp", "manipulate", "release")
+    assert idx.phase_names == ("approach", "grasp", "straighten", "release")
     with h5py.File(collected / "robot.h5") as f:
         d = f["data"]
         env_args = json.loads(d.attrs["env_args"])
@@ -53,7 +53,15 @@ def test_collect_writes_the_contract(collected):
         g = d["demo_0"]
         T = g.attrs["num_samples"]
         assert g["actions"].shape == (T, 7) and g["states"].shape[0] == T
-        assert set(g["obs"]) == {"joint_pos", "gripper", "rope_keypoints"}
+        assert set(g["obs"]) == {"joint_pos", "gripper", "tcp_pos", "rope_keypoints", "grasp_rel"}
+        # robomimic's next_obs: obs shifted by one step
+        for k in g["obs"]:
+            np.testing.assert_array_equal(g["next_obs"][k][:-1], g["obs"][k][1:])
+        np.testing.assert_allclose(
+            g["obs/grasp_rel"][0] + g["obs/tcp_pos"][0],
+            g["obs/rope_keypoints"][0][3:6],  # the joint 1.5 cm from the grasp point
+            atol=0.02,
+        )
         assert json.loads(g.attrs["config"])["turns"]
     human = read_phase_table(collected / "human.csv")
     assert len(human.demos) == 3 and human.phase_names == idx.phase_names
@@ -146,3 +154,19 @@ def test_bad_input(collected, tmp_path, cli, args, match):
     assert rc != 0 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert match in err, err
     assert not (tmp_path / "x").exists()
+
+
+def test_collect_gives_the_same_files_for_any_number_of_workers(tmp_path):
+    from egospeedup.sim.collect import collect
+
+    one = collect("block", 3, 2, 11, tmp_path / "one", workers=1)
+    two = collect("block", 3, 2, 11, tmp_path / "two", workers=2)
+    assert (one.robot_attempts, one.human_attempts) == (two.robot_attempts, two.human_attempts)
+    assert (tmp_path / "one/human.csv").read_bytes() == (tmp_path / "two/human.csv").read_bytes()
+    with h5py.File(one.robot_path) as a, h5py.File(two.robot_path) as b:
+        names = []
+        a.visit(names.append)
+        assert names
+        for n in names:
+            if isinstance(a[n], h5py.Dataset):
+                np.testing.assert_array_equal(a[n][()], b[n][()], err_msg=n)

@@ -66,7 +66,14 @@ def test_eval_report_fields_and_reproducibility(tiny_run, cli):
     assert {"run", "seed", "config", "success", "time", "failure"} <= set(t)
     assert t["failure"] in (None, "picking", "unstable_placement", "timeout")
     assert rep["provenance"]["inputs"]
-    assert all(len(v["checkpoint_sha256"]) == 64 for v in rep["provenance"]["inputs"].values())
+    for method in rep["provenance"]["inputs"].values():
+        for r in method["runs"]:
+            assert len(r["checkpoint_sha256"]) == 64 and len(r["data_sha256"]) == 64
+            assert r["trained_steps"] == r["steps"] == 20
+    assert {"label", "trials", "successes", "success_rate", "mean_time", "speedup"} <= set(
+        rep["runs"][0]
+    )
+    assert rep["runs"][0]["trials"] == 2 and "timed_out" in t
     for f in ("table.md", "success_time.png", "failures.png"):
         assert (out / f).exists()
     again = evaluate_runs([tiny_run / "run"], "block", trials=1, seeds=[0, 1])
@@ -109,10 +116,53 @@ def test_bad_input(tiny_run, tmp_path, cli, case):
     assert rc != 0 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert not (tmp_path / "rep").exists()
     expect = {
-        "no checkpoint": "checkpoint.pt",
+        "no checkpoint": "not a run folder",
         "other task": "another task",
         "action size": "the UR5e takes 7",
         "zero trials": "--trials",
         "unknown task": "'cube'",
     }[case]
     assert expect in err, err
+
+
+def test_a_folder_of_seed_runs_is_one_pooled_method(tiny_run, tmp_path):
+    """RUN/seed0, RUN/seed1 pool into one method; trials pair by (config, seed index, seed)."""
+    import shutil
+
+    pooled = tmp_path / "method"
+    for k in (0, 1):
+        shutil.copytree(tiny_run / "run", pooled / f"seed{k}")
+    rep = evaluate_runs([tiny_run / "run", pooled], "block", trials=2, seeds=[0])
+    assert [r["label"] for r in rep["runs"]] == ["run", "method"]
+    assert rep["runs"][1]["trials"] == 4 and rep["runs"][0]["trials"] == 2
+    members = sorted((t["config"], t["member"]) for t in rep["trials"] if t["run"] == "method")
+    assert members == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    # member 0 of the pooled method is the same run: its trials equal the single run's
+    single = {t["config"]: t["success"] for t in rep["trials"] if t["run"] == "run"}
+    first = {
+        t["config"]: t["success"]
+        for t in rep["trials"]
+        if t["run"] == "method" and t["member"] == 0
+    }
+    assert single == first
+    assert rep["runs"][1]["t_test_success"]["n"] == 2  # only the pairs both methods have
+
+
+def test_incomplete_run_is_refused_unless_allowed(tiny_run, tmp_path, cli):
+    import shutil
+
+    import torch
+
+    run = tmp_path / "half"
+    shutil.copytree(tiny_run / "run", run)
+    ck = torch.load(run / "checkpoint.pt", weights_only=True)
+    ck["step"] = 5
+    torch.save(ck, run / "checkpoint.pt")
+    rc, _, err = cli("eval", run, "--task", "block", "--trials", 1, "-o", tmp_path / "rep")
+    assert rc == 1 and "stopped at step 5 of 20" in err and "--allow-incomplete" in err
+    rc, _, err = cli(
+        "eval", run, "--task", "block", "--trials", 1, "--allow-incomplete", "-o", tmp_path / "r2"
+    )
+    assert rc == 0 and "warning" in err
+    rep = json.loads((tmp_path / "r2" / "eval.json").read_text())
+    assert rep["provenance"]["inputs"]["half"]["runs"][0]["trained_steps"] == 5

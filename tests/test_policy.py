@@ -49,9 +49,8 @@ def small_cfg(**kw) -> TrainConfig:
         lr=2e-3,
         lr_final=2e-4,
         warmup_steps=50,
-        d_model=32,
-        n_layers=2,
-        n_heads=2,
+        mlp_width=64,
+        mlp_layers=2,
         checkpoint_every=400,
         log_every=50,
         obs_steps=1,
@@ -113,7 +112,7 @@ def test_checkpoint_round_trip_is_deterministic(toy_run):
 
 def test_resume_equals_uninterrupted(tmp_path):
     data = toy_file(tmp_path / "toy.h5", episodes=3, T=20)
-    cfg = small_cfg(steps=40, checkpoint_every=10, log_every=10, d_model=16, n_layers=1)
+    cfg = small_cfg(steps=40, checkpoint_every=10, log_every=10, mlp_width=32, mlp_layers=1)
     train(data, tmp_path / "full", cfg)
     part = train(data, tmp_path / "split", cfg, stop_after=20)
     assert part.step == 20
@@ -219,3 +218,80 @@ def test_normalizer_range_and_min_span():
     torch.testing.assert_close(n.decode(y), x)
     m = MinMax.from_state(n.state())
     torch.testing.assert_close(m.encode(x), y)
+
+
+def test_seeds_trained_together_equal_lone_runs(tmp_path):
+    """Seed k in a group draws exactly what a lone run with seed k draws (same split,
+    initial weights, batches and noise); weights differ only by float reassociation."""
+    from dataclasses import replace
+
+    from egospeedup.policy.train import MemberSpec, train_group
+
+    data = toy_file(tmp_path / "toy.h5", episodes=4, T=20)
+    cfg = small_cfg(steps=6, checkpoint_every=3, log_every=3, mlp_width=32, mlp_layers=1)
+    train(data, tmp_path / "lone", replace(cfg, seed=1))
+    group = [MemberSpec(data, tmp_path / f"g{s}", replace(cfg, seed=s)) for s in (0, 1)]
+    train_group(group)
+    lone = torch.load(tmp_path / "lone" / "checkpoint.pt", weights_only=True)
+    grouped = torch.load(tmp_path / "g1" / "checkpoint.pt", weights_only=True)
+    other = torch.load(tmp_path / "g0" / "checkpoint.pt", weights_only=True)
+    # the same random draws, in the same order: identical generator states
+    assert torch.equal(lone["generator"], grouped["generator"])
+    assert not torch.equal(lone["generator"], other["generator"])
+    for k, v in lone["ema"].items():
+        torch.testing.assert_close(grouped["ema"][k], v, rtol=1e-4, atol=1e-5)
+    for k in ("lo", "hi"):
+        assert torch.equal(lone["obs_norm"][k], grouped["obs_norm"][k])
+    lc = json.loads((tmp_path / "lone" / "config.json").read_text())
+    gc = json.loads((tmp_path / "g1" / "config.json").read_text())
+    assert lc["model"]["train_samples"] == gc["model"]["train_samples"]
+    assert gc["train"]["seed"] == 1 and len(gc["trained_with"]) == 2
+    # each member is resumable on its own, like a lone run
+    train(data, tmp_path / "g1", replace(cfg, seed=1, steps=9), resume=True)
+    assert torch.load(tmp_path / "g1" / "checkpoint.pt", weights_only=True)["step"] == 9
+
+
+def test_initial_weights_follow_the_seed_alone(tmp_path):
+    """Step-0 weights of a member are those of a lone run with its seed."""
+    from dataclasses import replace
+
+    from egospeedup.policy.checkpoint import RunMeta, build_model
+
+    cfg = small_cfg(mlp_width=32, mlp_layers=1)
+    meta = RunMeta(("x",), (D,), D, A, H, True, 1, 10, 0, None)
+    torch.manual_seed(1)
+    a = build_model(meta, replace(cfg, seed=1)).state_dict()
+    torch.manual_seed(0)
+    build_model(meta, cfg)  # another member built first changes nothing for seed 1
+    torch.manual_seed(1)
+    b = build_model(meta, replace(cfg, seed=1)).state_dict()
+    for k in a:
+        assert torch.equal(a[k], b[k])
+
+
+def test_act_queues_chunks_and_decodes_gripper(toy_run):
+    from egospeedup.policy.policy import GripperDecoder
+
+    _, run, _ = toy_run
+    pol = Policy(run, action_steps=2, gripper=GripperDecoder(index=-1))
+    pol.reset(seed=5)
+    calls = []
+    real = pol.predict
+    pol.predict = lambda hist: calls.append(hist.copy()) or real(hist)
+    obs = {"x": np.zeros(D, np.float32)}
+    acts = [pol.act(obs) for _ in range(5)]
+    assert len(calls) == 3  # a new chunk every 2 actions
+    assert all(a[-1] in (0.0, 1.0) for a in acts)
+    pol.reset(seed=5)
+    again = [pol.act(obs) for _ in range(5)]
+    np.testing.assert_array_equal(np.stack(acts), np.stack(again))
+
+
+def test_gripper_hysteresis_keeps_state_between_thresholds(toy_run):
+    from egospeedup.policy.policy import GripperDecoder
+
+    _, run, _ = toy_run
+    pol = Policy(run, gripper=GripperDecoder(index=0, close_above=0.6, open_below=0.4))
+    seq = [0.5, 0.7, 0.5, 0.45, 0.3, 0.55, 0.61]
+    out = [pol._decode(np.array([v, 0.0]))[0] for v in seq]
+    assert out == [0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 1.0]

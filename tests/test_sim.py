@@ -6,11 +6,10 @@ import numpy as np
 import pytest
 
 from egospeedup.sim import constants as C
-from egospeedup.sim.collect import eval_configs
-from egospeedup.sim.demos import HandEnv, fitts_time, min_jerk, run_human_demo, run_robot_demo
+from egospeedup.sim.demos import HUMAN, HandEnv, min_jerk, run_human_demo, run_robot_demo
 from egospeedup.sim.env import UR5eEnv
 from egospeedup.sim.ik import TcpIK
-from egospeedup.sim.tasks import make_task
+from egospeedup.sim.tasks import eval_configs, make_task
 
 TASKS = ("block", "rope")
 
@@ -150,8 +149,11 @@ def test_human_demo_is_fast_and_kinematic(task):
 
 def test_timing_models():
     np.testing.assert_allclose(min_jerk(np.array([0.0, 0.5, 1.0])), [0.0, 0.5, 1.0])
-    # Fitts: halving the target width adds b seconds per bit, roughly
-    assert fitts_time(0.1, 0.005) > fitts_time(0.1, 0.02)
+    # Fitts (Shannon form): MT = a + b log2(D / W + 1), with each task's phase constants
+    h = HUMAN["block"]
+    a, b = h.fitts_a[0], h.fitts_b[0]
+    assert h.fitts_time(0.3, 0.1, 0) == pytest.approx(a + 2 * b)  # log2(4) = 2 bits
+    assert h.fitts_time(0.1, 0.005, 0) > h.fitts_time(0.1, 0.02, 0)
 
 
 def test_eval_configs_are_fixed_and_distinct_from_demos():
@@ -173,7 +175,7 @@ def test_cameras_render_offscreen(monkeypatch):
 
     code = (
         "import mujoco, numpy as np; from egospeedup.sim.env import UR5eEnv; "
-        "from egospeedup.sim.collect import eval_configs; e = UR5eEnv('block'); e.reset(eval_configs('block', 1)[0]); "
+        "from egospeedup.sim.tasks import eval_configs; e = UR5eEnv('block'); e.reset(eval_configs('block', 1)[0]); "
         "r = mujoco.Renderer(e.model, 96, 128); out = []\n"
         "for cam in ('workspace', 'wrist'):\n"
         "    r.update_scene(e.data, camera=cam); img = r.render(); out.append(float(img.std()))\n"

@@ -34,7 +34,7 @@ def test_trial_video_frames_and_outcome_band(tmp_path):
 import av, numpy as np
 from egospeedup.errors import UsageError
 from egospeedup.sim.env import UR5eEnv
-from egospeedup.sim.collect import eval_configs
+from egospeedup.sim.tasks import eval_configs
 from egospeedup.video import TrialVideo, HOLD_S, BAND_PX, SUCCESS_RGB
 env = UR5eEnv('block'); env.reset_to(eval_configs('block', 1)[0])
 before = env.get_state().copy()
@@ -63,8 +63,11 @@ print('N', len(frames), 'STD', frames[0].std(), 'BAND', *band.round().astype(int
 
 
 def test_video_needs_output_and_not_replay(tiny_run, cli, tmp_path):
-    rc, _, err = cli("eval", tiny_run / "run", "--task", "block", "--video", 1)
-    assert rc == 2 and "-o REPORT_DIR" in err and len(err.strip().splitlines()) == 1
+    from egospeedup.errors import UsageError
+    from egospeedup.evaluate import evaluate_runs
+
+    with pytest.raises(UsageError, match="-o REPORT_DIR"):  # the CLI always has a folder
+        evaluate_runs([tiny_run / "run"], "block", None, video=1)
     rc, _, err = cli("eval", "--replay", tmp_path / "x.h5", "--video", 1, "-o", tmp_path / "r")
     assert rc == 2 and "--replay" in err and not (tmp_path / "r").exists()
     rc, _, err = cli("eval", tiny_run / "run", "--task", "block", "--video", -1)

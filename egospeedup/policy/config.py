@@ -36,22 +36,36 @@ class TrainConfig:
     """Low-dimensional observation keys; empty: every obs/* with one vector per step."""
     obs_steps: int = 2
     """Observation history (paper: 2); the first step is repeated at an episode start."""
+    obs_clip: float = 1.5
+    """Clip normalised observations to [-obs_clip, obs_clip] (training and inference;
+    0: off); see :data:`egospeedup.policy.normalizer.OBS_CLIP`."""
     valid_fraction: float = 0.1
     """Fraction of episodes held out for validation (seeded, by episode)."""
     relative_to: str = "joint_pos"
     """Predict the joint targets relative to this observation (the current joint
     positions), so the network resolves millimetres rather than the whole workspace;
     empty or absent from the observations: absolute targets."""
+    backbone: str = "mlp"
+    """Velocity network: ``mlp`` (residual MLP over the flattened chunk, FiLM time
+    conditioning; ~10x the CPU throughput) or ``dit`` (compact DiT over action tokens,
+    as the paper's DiTX). See :mod:`egospeedup.policy.network`."""
+    mlp_width: int = 512
+    """Width of the MLP backbone."""
+    mlp_layers: int = 3
+    """Residual blocks of the MLP backbone."""
     d_model: int = 64
-    """Transformer width."""
+    """Transformer width (``dit``)."""
     n_layers: int = 3
-    """Transformer blocks."""
+    """Transformer blocks (``dit``)."""
     n_heads: int = 4
-    """Attention heads."""
+    """Attention heads (``dit``)."""
     dropout: float = 0.0
     """Dropout in attention and MLP."""
-    consistency_fraction: float = 0.25
-    """Share of each batch trained with the consistency objective (ManiFlow)."""
+    consistency_fraction: float = 0.0
+    """Share of each batch trained with ManiFlow's consistency objective (0: off, plain
+    flow matching). Off by default: without ManiFlow's step-size conditioning one
+    velocity field has to serve as instantaneous and average velocity, it costs two more
+    forward passes per sample, and the paper samples with 10 steps anyway."""
     consistency_dt: float = 0.1
     """Step between the two times compared by the consistency objective."""
     joint_noise: float = 0.0

@@ -27,54 +27,86 @@ def sample_times(n: int, generator: torch.Generator, device: torch.device) -> to
 
 
 def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Mean squared error over the valid chunk entries; mask (B, H) bool."""
+    """Mean squared error over the valid chunk entries.
+
+    pred, target: (..., B, H, A); mask: (..., B, H) bool. Returns one value per leading
+    index (a scalar for (B, H, A) inputs, (K,) for an ensemble's (K, B, H, A)).
+    """
     w = mask.unsqueeze(-1).to(pred.dtype).expand_as(pred)
-    return ((pred - target) ** 2 * w).sum() / w.sum().clamp_min(1.0)
+    num = ((pred - target) ** 2 * w).flatten(-3).sum(-1)
+    return num / w.flatten(-3).sum(-1).clamp_min(1.0)
+
+
+def consistency_count(batch: int, fraction: float) -> int:
+    """How many of a batch's samples train the consistency objective."""
+    return round(batch * fraction) if batch > 1 else 0
+
+
+def draw_noise(
+    shape: tuple[int, int, int],
+    n_consistency: int,
+    dt: float,
+    generator: torch.Generator,
+    device: torch.device,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The random draws of one batch, in a fixed order: noise ``x0`` (B, H, A), flow times
+    ``t`` (B - n_c,) of the flow-matching part, times ``tc`` (n_c,) in [0, 1 - dt) of the
+    consistency part. One member of an ensemble draws exactly what a lone run draws."""
+    B = shape[0]
+    x0 = torch.randn(shape, generator=generator, device=device)
+    t = sample_times(B - n_consistency, generator, device)
+    tc = torch.rand(n_consistency, generator=generator, device=device) * (1.0 - dt)
+    return x0, t, tc
 
 
 def flow_loss(
-    model: torch.nn.Module,
-    ema: torch.nn.Module,
+    model,
+    ema,
     x1: torch.Tensor,
     obs: torch.Tensor,
     mask: torch.Tensor,
-    generator: torch.Generator,
-    consistency_fraction: float = 0.25,
+    x0: torch.Tensor,
+    t: torch.Tensor,
+    tc: torch.Tensor,
     dt: float = 0.1,
-) -> tuple[torch.Tensor, dict[str, float]]:
-    """Flow-matching plus consistency loss of one batch.
+) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """Flow-matching plus consistency loss, per member of an ensemble.
 
     Args:
-        x1: (B, H, A) normalised target chunks; obs: (B, S, D) normalised observations;
-        mask: (B, H) valid entries.
+        model, ema: callables ``(x, t, obs) -> velocity`` on (K, b, ...) inputs (the
+            online and EMA networks of K members).
+        x1: (K, B, H, A) normalised target chunks; obs: (K, B, S, D) normalised
+            observations; mask: (K, B, H) valid entries.
+        x0, t, tc: (K, B, H, A), (K, B - n_c), (K, n_c) from :func:`draw_noise`; the
+            first B - n_c samples train flow matching, the last n_c consistency.
+
+    Returns:
+        (K,) loss of each member (its batch mean), and the parts (``flow``,
+        ``consistency``) as (K,) tensors.
     """
-    B = x1.shape[0]
-    dev = x1.device
-    n_c = round(B * consistency_fraction) if B > 1 else 0
-    x0 = torch.randn(x1.shape, generator=generator, device=dev)
-    losses: dict[str, float] = {}
-    total = x1.new_zeros(())
+    B = x1.shape[1]
+    n_c = tc.shape[1]
     nf = B - n_c
+    parts: dict[str, torch.Tensor] = {}
+    total = x1.new_zeros(x1.shape[0])
     if nf > 0:
-        t = sample_times(nf, generator, dev)
-        tt = t[:, None, None]
-        xt = (1 - tt) * x0[:nf] + tt * x1[:nf]
-        fm = masked_mse(model(xt, t, obs[:nf]), x1[:nf] - x0[:nf], mask[:nf])
+        tt = t[:, :, None, None]
+        xt = (1 - tt) * x0[:, :nf] + tt * x1[:, :nf]
+        fm = masked_mse(model(xt, t, obs[:, :nf]), x1[:, :nf] - x0[:, :nf], mask[:, :nf])
         total = total + fm * nf / B
-        losses["flow"] = float(fm.detach())
+        parts["flow"] = fm.detach()
     if n_c > 0:
-        t = torch.rand(n_c, generator=generator, device=dev) * (1.0 - dt)
-        tt = t[:, None, None]
-        a, b, o = x0[nf:], x1[nf:], obs[nf:]
+        tt = tc[:, :, None, None]
+        a, b, o = x0[:, nf:], x1[:, nf:], obs[:, nf:]
         xt = (1 - tt) * a + tt * b
         with torch.no_grad():
-            x_next = xt + dt * ema(xt, t, o)
-            target = x_next + (1 - tt - dt) * ema(x_next, t + dt, o)
-        pred = xt + (1 - tt) * model(xt, t, o)
-        cons = masked_mse(pred, target, mask[nf:])
+            x_next = xt + dt * ema(xt, tc, o)
+            target = x_next + (1 - tt - dt) * ema(x_next, tc + dt, o)
+        pred = xt + (1 - tt) * model(xt, tc, o)
+        cons = masked_mse(pred, target, mask[:, nf:])
         total = total + cons * n_c / B
-        losses["consistency"] = float(cons.detach())
-    return total, losses
+        parts["consistency"] = cons.detach()
+    return total, parts
 
 
 @torch.no_grad()

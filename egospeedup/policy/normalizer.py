@@ -5,11 +5,17 @@ from __future__ import annotations
 
 import torch
 
-MIN_SPAN = 0.02
+MIN_SPAN = 0.05
 """Smallest range a dimension is scaled by (in its own units: m, rad, ...). A dimension
 that barely varies in the demonstrations (a wrist joint held at -pi/2, a quaternion
 component of a resting block) would otherwise have its millimetre noise blown up to the
 whole [-1, 1] range, and any larger deviation in closed loop far outside it."""
+OBS_CLIP = 1.5
+"""Normalised observations are clipped to [-OBS_CLIP, OBS_CLIP], in training and at
+inference: a closed-loop state outside the demonstrations (a block tilted 15 degrees by a
+finger, whose quaternion x was ~0 in every demonstration) then reads as "beyond the
+demonstrated range" instead of a value 50x outside it that the network extrapolates
+wildly (measured: the arm flailed at every grasp before this clip)."""
 
 
 class MinMax:
@@ -30,8 +36,10 @@ class MinMax:
     def to(self, device: torch.device) -> MinMax:
         return MinMax(self.lo.to(device), self.hi.to(device))
 
-    def encode(self, x: torch.Tensor) -> torch.Tensor:
-        return 2.0 * (x - self.center) / self.scale
+    def encode(self, x: torch.Tensor, clip: float | None = None) -> torch.Tensor:
+        """``2 (x - c) / s``, clipped to [-clip, clip] when ``clip`` is given."""
+        y = 2.0 * (x - self.center) / self.scale
+        return y if not clip else y.clamp(-clip, clip)
 
     def decode(self, y: torch.Tensor) -> torch.Tensor:
         return 0.5 * y * self.scale + self.center

@@ -1,46 +1,78 @@
-"""A trained policy: load a run directory, predict action chunks in original units."""
+"""A trained policy: the one object that owns inference.
+
+:class:`Policy` loads a run directory (through :mod:`egospeedup.policy.checkpoint`, never
+the training module) and owns everything between an observation and an executed action:
+the observation history, normalisation, the relative joint frame, flow sampling, the
+queue of actions still to execute from the last chunk, and the decoding of the gripper
+command. A control loop only calls :meth:`Policy.reset` at the start of a trial and
+:meth:`Policy.act` once per control step (LeRobot's ``select_action`` pattern).
+"""
 
 from __future__ import annotations
 
-import json
+from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from egospeedup.errors import InputError
-from egospeedup.policy.config import TrainConfig
+from egospeedup.errors import UsageError
+from egospeedup.policy.checkpoint import build_model, chunk_base, load_checkpoint
 from egospeedup.policy.flow import sample
 from egospeedup.policy.normalizer import MinMax
-from egospeedup.policy.train import CHECKPOINT, build_model, chunk_base
+
+
+@dataclass(frozen=True)
+class GripperDecoder:
+    """Open/close decoding of a continuous gripper command with hysteresis.
+
+    The command at action index ``index`` becomes ``closed_value`` once it rises above
+    ``close_above`` and ``open_value`` once it falls below ``open_below``; in between the
+    previous state is kept, so a command hovering near the middle cannot make the fingers
+    flip open and shut at every re-plan. The demonstrations command only 0 (open) and 1
+    (closed), so decoding changes no demonstrated action.
+    """
+
+    index: int = -1
+    close_above: float = 0.6
+    open_below: float = 0.4
+    open_value: float = 0.0
+    closed_value: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not self.open_below <= self.close_above:
+            raise UsageError(
+                f"gripper hysteresis needs open_below <= close_above, got {self.open_below} "
+                f"and {self.close_above}"
+            )
 
 
 class Policy:
-    """The EMA network of a run with its normalisers.
+    """The EMA network of a run with its normalisers, history and action queue.
 
-    ``predict(obs_history)`` takes the last S observation steps, each a dict of the run's
-    ``obs_keys`` (or an (S, D) array of them concatenated), and returns an (H, A) chunk.
+    Args:
+        run_dir: a run directory from ``egospeedup train``.
+        device: torch device for inference.
+        flow_steps: Euler steps of the sampler (default: the run's ``flow_steps``).
+        action_steps: actions executed from each predicted chunk before re-planning
+            (1 <= n <= H; default: 8, or H if shorter).
+        gripper: decode the gripper command with hysteresis (None: pass it through).
+        seed: seeds the sampling noise (also settable per trial in :meth:`reset`).
     """
 
     def __init__(
-        self, run_dir: str | Path, device: str = "cpu", flow_steps: int | None = None, seed: int = 0
+        self,
+        run_dir: str | Path,
+        device: str = "cpu",
+        flow_steps: int | None = None,
+        action_steps: int | None = None,
+        gripper: GripperDecoder | None = None,
+        seed: int = 0,
     ) -> None:
-        run_dir = Path(run_dir)
-        path = run_dir / CHECKPOINT
-        if not path.is_file():
-            raise InputError(
-                run_dir,
-                "",
-                f"has no {CHECKPOINT}; expected a run directory from `egospeedup train`",
-            )
-        try:
-            ck = torch.load(path, map_location=device, weights_only=True)
-        except Exception as exc:  # a corrupt or foreign file
-            raise InputError(
-                path, "", f"cannot be loaded as an egospeedup checkpoint ({type(exc).__name__})"
-            ) from None
-        self.cfg = TrainConfig.from_dict(json.loads(ck["config"]))
-        self.meta = json.loads(ck["meta"])
+        ck = load_checkpoint(run_dir, device)
+        self.run_dir = Path(run_dir)
+        self.cfg, self.meta = ck["config"], ck["meta"]
         self.device = torch.device(device)
         self.model = build_model(self.meta, self.cfg).to(self.device)
         self.model.load_state_dict(ck["ema"])
@@ -48,25 +80,78 @@ class Policy:
         self.obs_norm = MinMax.from_state(ck["obs_norm"]).to(self.device)
         self.act_norm = MinMax.from_state(ck["act_norm"]).to(self.device)
         self.flow_steps = flow_steps or self.cfg.flow_steps
-        self.step = int(ck["step"])
+        self.trained_steps = int(ck["step"])
+        if action_steps is None:
+            action_steps = min(8, self.horizon)
+        if not 1 <= action_steps <= self.horizon:
+            raise UsageError(
+                f"--action-steps {action_steps} must be between 1 and the policy horizon "
+                f"{self.horizon} of {run_dir}"
+            )
+        self.action_steps = action_steps
+        self.gripper = gripper
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
+        self._history: deque[np.ndarray] = deque(maxlen=self.obs_steps)
+        self._queue: deque[np.ndarray] = deque()
+        self._grip_closed = False
 
+    # ---------------------------------------------------------------- properties
     @property
     def obs_keys(self) -> list[str]:
-        return list(self.meta["obs_keys"])
+        return list(self.meta.obs_keys)
 
     @property
     def horizon(self) -> int:
-        return int(self.meta["horizon"])
+        return int(self.meta.horizon)
 
     @property
     def action_dim(self) -> int:
-        return int(self.meta["action_dim"])
+        return int(self.meta.action_dim)
 
     @property
     def obs_steps(self) -> int:
         return int(self.cfg.obs_steps)
 
+    # ---------------------------------------------------------------- control loop
+    def reset(self, seed: int | None = None) -> None:
+        """Forget the history and the queued actions (start of a trial); reseed sampling."""
+        self._history.clear()
+        self._queue.clear()
+        self._grip_closed = False
+        if seed is not None:
+            self.generator.manual_seed(seed)
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """One action (A,) for the current observation dict.
+
+        Appends ``obs`` to the history (the first observation of a trial fills it), and
+        predicts a new chunk when the queue of actions from the last one is empty, of
+        which the first ``action_steps`` are queued.
+        """
+        vec = self.flatten(obs)
+        if not self._history:
+            self._history.extend([vec] * self.obs_steps)
+        else:
+            self._history.append(vec)
+        if not self._queue:
+            chunk = self.predict(np.stack(self._history))
+            self._queue.extend(chunk[: self.action_steps])
+        return self._decode(self._queue.popleft())
+
+    def _decode(self, action: np.ndarray) -> np.ndarray:
+        g = self.gripper
+        if g is None:
+            return action
+        a = action.copy()
+        v = float(a[g.index])
+        if v > g.close_above:
+            self._grip_closed = True
+        elif v < g.open_below:
+            self._grip_closed = False
+        a[g.index] = g.closed_value if self._grip_closed else g.open_value
+        return a
+
+    # ---------------------------------------------------------------- chunks
     def flatten(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """One observation dict -> the (D,) vector the network was trained on."""
         return np.concatenate(
@@ -84,11 +169,11 @@ class Policy:
             arr = np.stack([self.flatten(o) for o in obs_history])
         else:
             arr = np.asarray(obs_history, dtype=np.float32)
-        if arr.shape != (self.obs_steps, self.meta["obs_dim"]):
+        if arr.shape != (self.obs_steps, self.meta.obs_dim):
             raise ValueError(
-                f"obs_history has shape {arr.shape}; expected ({self.obs_steps}, {self.meta['obs_dim']})"
+                f"obs_history has shape {arr.shape}; expected ({self.obs_steps}, {self.meta.obs_dim})"
             )
-        obs = self.obs_norm.encode(torch.from_numpy(arr).to(self.device))[None]
+        obs = self.obs_norm.encode(torch.from_numpy(arr).to(self.device), self.cfg.obs_clip)[None]
         x = sample(
             self.model,
             obs,
@@ -98,4 +183,4 @@ class Policy:
             self.generator,
         )
         chunk = self.act_norm.decode(x[0]).cpu().numpy()
-        return chunk + chunk_base(arr[-1:], self.meta.get("relative"), self.action_dim)
+        return chunk + chunk_base(arr[-1:], self.meta.relative, self.action_dim)

@@ -1,11 +1,19 @@
-"""`egospeedup train`: fit the flow-matching chunk policy to a (retimed) robot file.
+"""`egospeedup train`: fit the flow-matching chunk policy to (retimed) robot files.
 
-Run directory: ``config.json`` (resolved config, data hash, shapes), ``checkpoint.pt``
-(weights, EMA, optimiser, step, RNG state, normaliser; written atomically every
-``checkpoint_every`` steps and at the end; loadable with ``weights_only=True``),
-``train_log.csv`` (step, loss, val_loss, lr, samples_per_s) and ``loss.png``.
-``resume=True`` continues from the checkpoint and gives the same result as an
-uninterrupted run; Ctrl-C saves a checkpoint and stops cleanly.
+Several policies train **in one process** as an ensemble: K members (training seeds,
+and datasets whose observation and action sizes match), their weights stacked along a
+leading dimension and run together with ``torch.func.vmap``, so the small network's
+per-step dispatch cost is paid once for all K. Each member is exactly a lone run: its
+own data split, initialisation (``torch.manual_seed(seed)``), normalisers, and one
+``torch.Generator`` of its own that draws its batches and noise in the same order as a
+lone run; its gradient is clipped on its own, and AdamW and the EMA are elementwise, so
+the members differ from lone runs only by floating-point reassociation.
+
+Each member writes a complete run directory (see :mod:`egospeedup.policy.checkpoint`):
+``config.json``, ``checkpoint.pt`` (written atomically every ``checkpoint_every`` steps
+and at the end), ``train_log.csv`` (step, loss, val_loss, lr, samples_per_s) and
+``loss.png``. ``resume=True`` continues from the checkpoints and gives the same result
+as an uninterrupted run; Ctrl-C saves every member and stops cleanly.
 """
 
 from __future__ import annotations
@@ -15,7 +23,7 @@ import csv
 import json
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,15 +31,25 @@ import torch
 
 from egospeedup.atomic import atomic_output
 from egospeedup.errors import InputError, UsageError
+from egospeedup.policy.checkpoint import (
+    CHECKPOINT,
+    CONFIG,
+    RunMeta,
+    build_model,
+    chunk_base,
+    relative_frame,
+    save_checkpoint,
+)
 from egospeedup.policy.config import TrainConfig
 from egospeedup.policy.dataset import ChunkData, load_chunk_data
-from egospeedup.policy.flow import flow_loss, masked_mse, sample
-from egospeedup.policy.network import ChunkDiT, count_parameters
+from egospeedup.policy.flow import consistency_count, draw_noise, flow_loss, masked_mse
+from egospeedup.policy.network import count_parameters, ensemble_linear, mlp_forward
 from egospeedup.policy.normalizer import MinMax
 from egospeedup.provenance import file_record, run_record, sha256_file, to_json
 
-CHECKPOINT = "checkpoint.pt"
 LOG_COLUMNS = ("step", "loss", "val_loss", "lr", "samples_per_s")
+RESUMABLE = ("steps", "device", "threads", "checkpoint_every", "log_every")
+"""TrainConfig fields that may differ on --resume (the rest define the run)."""
 
 
 def learning_rate(step: int, cfg: TrainConfig) -> float:
@@ -64,39 +82,13 @@ class TrainResult:
     interrupted: bool
 
 
-def build_model(meta: dict, cfg: TrainConfig) -> ChunkDiT:
-    return ChunkDiT(
-        meta["action_dim"],
-        meta["obs_dim"],
-        meta["horizon"],
-        cfg.obs_steps,
-        cfg.d_model,
-        cfg.n_layers,
-        cfg.n_heads,
-        cfg.dropout,
-    )
+@dataclass(frozen=True)
+class MemberSpec:
+    """One policy of a training process: its data, run directory and config (own seed)."""
 
-
-def relative_frame(
-    obs_keys: list[str], obs_dims: list[int], action_dim: int, key: str
-) -> dict | None:
-    """Where the current joint positions sit in the observation vector, if the run predicts
-    joint targets relative to them (``TrainConfig.relative_to``)."""
-    if not key or key not in obs_keys:
-        return None
-    i = obs_keys.index(key)
-    if obs_dims[i] > action_dim:
-        return None
-    return {"key": key, "offset": int(sum(obs_dims[:i])), "dims": int(obs_dims[i])}
-
-
-def chunk_base(obs: np.ndarray, rel: dict | None, action_dim: int) -> np.ndarray:
-    """(N, A) offsets subtracted from each step's chunk before normalisation: the current
-    joint positions in the first ``dims`` action dimensions, zeros elsewhere."""
-    base = np.zeros((obs.shape[0], action_dim), dtype=np.float32)
-    if rel is not None:
-        base[:, : rel["dims"]] = obs[:, rel["offset"] : rel["offset"] + rel["dims"]]
-    return base
+    data_path: Path
+    run_dir: Path
+    cfg: TrainConfig
 
 
 class _Tensors:
@@ -110,8 +102,9 @@ class _Tensors:
         act_n: MinMax,
         device: torch.device,
         rel: dict | None,
+        obs_clip: float = 0.0,
     ) -> None:
-        self.obs = obs_n.encode(torch.from_numpy(data.obs).to(device))
+        self.obs = obs_n.encode(torch.from_numpy(data.obs).to(device), obs_clip)
         self.rel, self.obs_scale, self.act_scale = rel, obs_n.scale, act_n.scale
         self.hist = torch.from_numpy(data.history[idx]).to(device)
         targets = data.chunks[idx] - chunk_base(data.obs[idx], rel, data.action_dim)[:, None, :]
@@ -138,6 +131,158 @@ class _Tensors:
         return x1, obs, self.valid[rows]
 
 
+class _Member:
+    """Everything one policy of the ensemble owns apart from its (stacked) weights."""
+
+    def __init__(self, spec: MemberSpec, data: ChunkData, data_hash: str, device: torch.device):
+        cfg = spec.cfg
+        self.spec, self.cfg, self.run_dir = spec, cfg, spec.run_dir
+        self.ckpt_path = spec.run_dir / CHECKPOINT
+        train_idx, val_idx = data.split(cfg.valid_fraction, cfg.seed)
+        if len(train_idx) == 0:
+            raise InputError(spec.data_path, "", "no training samples after the validation split")
+        self.meta = RunMeta(
+            obs_keys=tuple(data.obs_keys),
+            obs_dims=tuple(data.obs_dims),
+            obs_dim=int(data.obs.shape[1]),
+            action_dim=data.action_dim,
+            horizon=data.horizon,
+            retimed=data.retimed,
+            episodes=len(data.episodes),
+            train_samples=len(train_idx),
+            valid_samples=len(val_idx),
+            relative=relative_frame(data.obs_keys, data.obs_dims, data.action_dim, cfg.relative_to),
+        )
+        self.data_record = file_record(spec.data_path, sha256=data_hash)
+        # seeding: the initialisation from the global seed, everything after from gen
+        torch.manual_seed(cfg.seed)
+        self.gen = torch.Generator(device=device).manual_seed(cfg.seed)
+        rel = self.meta.relative
+        steps_obs = torch.from_numpy(np.unique(data.history[train_idx]))
+        self.obs_n = MinMax.fit(torch.from_numpy(data.obs)[steps_obs])
+        targets = (
+            data.chunks[train_idx]
+            - chunk_base(data.obs[train_idx], rel, data.action_dim)[:, None, :]
+        )
+        self.act_n = MinMax.fit(torch.from_numpy(targets[data.valid[train_idx]]))
+        self.model = build_model(self.meta, cfg).to(device)
+        self.torch_rng = torch.get_rng_state()
+        self.step = 0
+        self.log_rows: list[list] = []
+        self.data, self.train_idx, self.val_idx = data, train_idx, val_idx
+        self.device = device
+
+    def load(self) -> dict:
+        ck = torch.load(self.ckpt_path, map_location=self.device, weights_only=True)
+        self.gen.set_state(
+            ck["generator"].to(self.gen.get_state().device)
+            if self.device.type == "cpu"
+            else ck["generator"]
+        )
+        self.torch_rng = ck["torch_rng"]
+        self.obs_n, self.act_n = (
+            MinMax.from_state(ck["obs_norm"]),
+            MinMax.from_state(ck["act_norm"]),
+        )
+        self.step = int(ck["step"])
+        self.log_rows = _read_log(self.run_dir / "train_log.csv", self.step)
+        return ck
+
+    def tensors(self) -> None:
+        o, a = self.obs_n.to(self.device), self.act_n.to(self.device)
+        rel = self.meta.relative
+        clip = self.cfg.obs_clip
+        self.tr = _Tensors(self.data, self.train_idx, o, a, self.device, rel, clip)
+        self.va = (
+            _Tensors(self.data, self.val_idx, o, a, self.device, rel, clip)
+            if len(self.val_idx)
+            else None
+        )
+        del self.data  # the tensors hold what training needs
+
+    def write_config(self, group: list[str], parameters: int) -> None:
+        cfg = self.cfg
+        config = {
+            "train": cfg.to_dict(),
+            "model": {**self.meta.to_dict(), "parameters": parameters, "device": str(self.device)},
+            "data": self.data_record,
+            "trained_with": group,
+            "provenance": run_record("train", cfg.to_dict(), {"data": self.data_record}),
+        }
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        with atomic_output(self.run_dir / CONFIG) as tmp:
+            tmp.write_text(to_json(config) + "\n")
+
+
+def _check_specs(specs: list[MemberSpec], resume: bool) -> list[MemberSpec]:
+    """Validate a group once: shared schedule, distinct run folders, resume rules."""
+    if not specs:
+        raise UsageError("nothing to train")
+    first = specs[0].cfg
+    if first.steps < 1 or first.batch_size < 1:
+        raise UsageError("--steps and --batch-size must be >= 1")
+    dirs = [s.run_dir.resolve() for s in specs]
+    if len(set(dirs)) < len(dirs):
+        raise UsageError("two policies of this command would write the same run folder")
+    shared = [f for f in first.to_dict() if f != "seed"]
+    for s in specs[1:]:
+        a, b = first.to_dict(), s.cfg.to_dict()
+        diff = [f for f in shared if a[f] != b[f]]
+        if diff:
+            raise UsageError(f"policies trained together must share {', '.join(diff)}")
+    out = []
+    for s in specs:
+        ck = s.run_dir / CHECKPOINT
+        if resume:
+            if not ck.is_file():
+                raise UsageError(f"--resume but {ck} does not exist")
+            saved_all = json.loads((s.run_dir / CONFIG).read_text())
+            saved = TrainConfig.from_dict(saved_all["train"])
+            given = s.cfg.to_dict()
+            changed = [
+                f
+                for f, v in saved.to_dict().items()
+                if f not in RESUMABLE and f != "seed" and given.get(f) != v and _explicit(s, f)
+            ]
+            if changed:
+                raise UsageError(
+                    f"--resume cannot change {', '.join('--' + c.replace('_', '-') for c in changed)} "
+                    f"of {s.run_dir} (it was trained with "
+                    + ", ".join(f"{c}={saved.to_dict()[c]}" for c in changed)
+                    + "); start a new run instead"
+                )
+            trained = _checkpoint_step(ck)
+            if s.cfg.steps < trained:
+                raise UsageError(
+                    f"--resume --steps {s.cfg.steps}: {s.run_dir} has already trained "
+                    f"{trained} steps; give more steps to continue"
+                )
+            if s.cfg.steps == trained:
+                raise UsageError(
+                    f"{s.run_dir} has already trained its {trained} steps; give --steps "
+                    f"above {trained} to continue"
+                )
+            kw = {f: getattr(s.cfg, f) for f in RESUMABLE}
+            out.append(replace(s, cfg=replace(saved, **kw)))
+        else:
+            if ck.exists():
+                raise UsageError(
+                    f"{s.run_dir} already holds a run; pass --resume to continue it or choose "
+                    "another folder"
+                )
+            out.append(s)
+    return out
+
+
+def _explicit(spec: MemberSpec, field: str) -> bool:
+    """Whether ``field`` of a resumed member was set by the caller (not left at its default)."""
+    return getattr(spec.cfg, field) != getattr(TrainConfig(), field)
+
+
+def _checkpoint_step(path: Path) -> int:
+    return int(torch.load(path, map_location="cpu", weights_only=True)["step"])
+
+
 def train(
     data_path: str | Path,
     run_dir: str | Path,
@@ -147,184 +292,278 @@ def train(
     progress: bool = False,
     stop_after: int | None = None,
 ) -> TrainResult:
-    """Train (or resume) a policy. ``stop_after`` ends this call early at that step (tests)."""
-    from tqdm import tqdm
+    """Train (or resume) one policy. ``stop_after`` ends this call early at that step (tests)."""
+    spec = MemberSpec(Path(data_path), Path(run_dir), cfg)
+    return train_group([spec], resume=resume, progress=progress, stop_after=stop_after)[0]
 
-    data_path, run_dir = Path(data_path), Path(run_dir)
-    if cfg.steps < 1 or cfg.batch_size < 1:
-        raise UsageError("--steps and --batch-size must be >= 1")
-    ckpt_path = run_dir / CHECKPOINT
-    if resume and not ckpt_path.is_file():
-        raise UsageError(f"--resume but {ckpt_path} does not exist")
-    if not resume and ckpt_path.exists():
-        raise UsageError(
-            f"{run_dir} already holds a run; pass --resume to continue it or choose another folder"
-        )
-    if resume:
-        saved = json.loads((run_dir / "config.json").read_text())
-        cfg = TrainConfig.from_dict({**saved["train"], "steps": cfg.steps, "device": cfg.device})
+
+def train_group(
+    specs: list[MemberSpec],
+    *,
+    resume: bool = False,
+    progress: bool = False,
+    stop_after: int | None = None,
+) -> list[TrainResult]:
+    """Train (or resume) several policies in one process, as one vmapped ensemble.
+
+    Every member shares the schedule (steps, batch size, model, optimiser settings) and
+    differs in seed and data; datasets must have the same observation size, action size
+    and horizon. Each member is what a lone run with its seed would be (module docstring).
+
+    Raises:
+        UsageError: mismatched configs or shapes, an existing run without --resume, a
+            resume that cannot continue.
+        InputError: unreadable data.
+    """
+    from torch.func import functional_call, stack_module_state, vmap
+
+    from egospeedup.display import progress_bar
+
+    specs = _check_specs(
+        [replace(s, data_path=Path(s.data_path), run_dir=Path(s.run_dir)) for s in specs], resume
+    )
+    cfg = specs[0].cfg
     device = resolve_device(cfg.device)
     torch.set_num_threads(max(1, cfg.threads))
 
-    data = load_chunk_data(data_path, cfg.obs_keys or None, cfg.obs_steps)
-    data_hash = sha256_file(data_path)  # the file is read once for its hash
-    data_record = file_record(data_path, sha256=data_hash)
-    train_idx, val_idx = data.split(cfg.valid_fraction, cfg.seed)
-    if len(train_idx) == 0:
-        raise InputError(data_path, "", "no training samples after the validation split")
-    meta = {
-        "obs_keys": data.obs_keys,
-        "obs_dims": data.obs_dims,
-        "obs_dim": int(data.obs.shape[1]),
-        "action_dim": data.action_dim,
-        "horizon": data.horizon,
-        "retimed": data.retimed,
-        "episodes": len(data.episodes),
-        "train_samples": len(train_idx),
-        "valid_samples": len(val_idx),
-        "relative": relative_frame(data.obs_keys, data.obs_dims, data.action_dim, cfg.relative_to),
-    }
-    if resume and saved["data"]["sha256"] != data_hash:
-        raise UsageError(f"{data_path} is not the file this run was trained on (its hash differs)")
+    cache: dict[Path, tuple[ChunkData, str]] = {}
+    members = []
+    for s in specs:
+        key = s.data_path.resolve()
+        if key not in cache:
+            cache[key] = (
+                load_chunk_data(s.data_path, cfg.obs_keys or None, cfg.obs_steps),
+                sha256_file(s.data_path),  # each file is read once for its hash
+            )
+        data, digest = cache[key]
+        members.append(_Member(s, data, digest, device))
+    m0 = members[0].meta
+    for m in members[1:]:
+        if (m.meta.obs_dim, m.meta.action_dim, m.meta.horizon) != (
+            m0.obs_dim,
+            m0.action_dim,
+            m0.horizon,
+        ) or m.meta.obs_keys != m0.obs_keys:
+            raise UsageError(
+                f"{m.spec.data_path} and {members[0].spec.data_path} differ in observation keys, "
+                "action size or horizon; train them in separate commands"
+            )
+    cache.clear()
+    K = len(members)
 
-    # ---- seeding: one generator drives initialisation, batches and noise
-    torch.manual_seed(cfg.seed)
-    gen = torch.Generator(device=device).manual_seed(cfg.seed)
-    train_steps_obs = torch.from_numpy(np.unique(data.history[train_idx]))
-    obs_n = MinMax.fit(torch.from_numpy(data.obs)[train_steps_obs])
-    rel = meta["relative"]
-    targets = (
-        data.chunks[train_idx] - chunk_base(data.obs[train_idx], rel, data.action_dim)[:, None, :]
-    )
-    act_n = MinMax.fit(torch.from_numpy(targets[data.valid[train_idx]]))
-    model = build_model(meta, cfg).to(device)
-    ema = copy.deepcopy(model).requires_grad_(False)
-    opt = torch.optim.AdamW(
-        model.parameters(), lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay
-    )
-    step, log_rows = 0, []
+    models = [m.model for m in members]
+    emas = [copy.deepcopy(m.model) for m in members]
+    opt_states = []
     if resume:
-        ck = torch.load(ckpt_path, map_location=device, weights_only=True)
-        model.load_state_dict(ck["model"])
-        ema.load_state_dict(ck["ema"])
-        opt.load_state_dict(ck["optimizer"])
-        gen.set_state(
-            ck["generator"].to(gen.get_state().device) if device.type == "cpu" else ck["generator"]
-        )
-        torch.set_rng_state(ck["torch_rng"])
-        obs_n, act_n = MinMax.from_state(ck["obs_norm"]), MinMax.from_state(ck["act_norm"])
-        step = int(ck["step"])
-        log_rows = _read_log(run_dir / "train_log.csv", step)
-    obs_n_d, act_n_d = obs_n.to(device), act_n.to(device)
-    tr = _Tensors(data, train_idx, obs_n_d, act_n_d, device, meta["relative"])
-    va = (
-        _Tensors(data, val_idx, obs_n_d, act_n_d, device, meta["relative"])
-        if len(val_idx)
-        else None
-    )
+        for m, model, ema in zip(members, models, emas):
+            ck = m.load()
+            if ck["meta"] and RunMeta.from_dict(json.loads(ck["meta"])) != m.meta:
+                raise UsageError(f"{m.spec.data_path} does not match the data of {m.run_dir}")
+            saved = json.loads((m.run_dir / CONFIG).read_text())
+            if saved["data"]["sha256"] != m.data_record["sha256"]:
+                raise UsageError(
+                    f"{m.spec.data_path} is not the file {m.run_dir} was trained on (its hash differs)"
+                )
+            model.load_state_dict(ck["model"])
+            ema.load_state_dict(ck["ema"])
+            opt_states.append(ck["optimizer"])
+        if len({m.step for m in members}) > 1:
+            raise UsageError("runs resumed together must have stopped at the same step")
+    for m in members:
+        m.tensors()
+    params, _ = stack_module_state(models)
+    ema_params, _ = stack_module_state(emas)
+    ema_params = {k: v.detach() for k, v in ema_params.items()}
+    names = list(params)
+    template = copy.deepcopy(models[0]).to("meta")
+    n_params = count_parameters(models[0])
+    del models, emas
 
-    config = {
-        "train": cfg.to_dict(),
-        "model": {**meta, "parameters": count_parameters(model), "device": str(device)},
-        "data": data_record,
-        "provenance": run_record("train", cfg.to_dict(), {"data": data_record}),
-    }
-    run_dir.mkdir(parents=True, exist_ok=True)
-    with atomic_output(run_dir / "config.json") as tmp:
-        tmp.write_text(to_json(config) + "\n")
+    def call(p, x, t, o):
+        return functional_call(template, p, (x, t, o))
+
+    if cfg.backbone == "mlp":  # K networks as one batched matmul per layer
+
+        def ensemble(p):
+            return lambda x, t, o: mlp_forward(
+                p, x, t, o, cfg.mlp_layers, template.t_dim, ensemble_linear
+            )
+
+    elif K == 1:  # one module: call it directly on member 0's weights (no vmap overhead)
+
+        def ensemble(p):
+            return lambda x, t, o: call({n: v[0] for n, v in p.items()}, x[0], t[0], o[0])[None]
+
+    else:  # any module: torch.func.vmap over the stacked weights
+        vcall = vmap(call)
+
+        def ensemble(p):
+            return lambda x, t, o: vcall(p, x, t, o)
+
+    net, ema_net = ensemble(params), ensemble(ema_params)
+
+    opt = torch.optim.AdamW(
+        [params[n] for n in names],
+        lr=cfg.lr,
+        betas=cfg.betas,
+        weight_decay=cfg.weight_decay,
+        fused=True,  # one pass over the weights per step (measured: bench/bench_train.py)
+    )
+    if opt_states:
+        opt.load_state_dict(_stack_optimizer(opt_states))
+    labels = [str(m.run_dir) for m in members]
+    for m in members:
+        m.write_config(labels, n_params)
+
+    def member_state(k: int) -> dict:
+        m = members[k]
+        return {
+            "model": {n: params[n][k].detach().clone() for n in names},
+            "ema": {n: ema_params[n][k].clone() for n in names},
+            "optimizer": _member_optimizer(opt.state_dict(), k),
+            "generator": m.gen.get_state(),
+            "torch_rng": m.torch_rng,
+            "step": m.step,
+            "obs_norm": m.obs_n.state(),
+            "act_norm": m.act_n.state(),
+            "config": json.dumps(m.cfg.to_dict()),
+            "meta": json.dumps(m.meta.to_dict()),
+        }
 
     def save() -> None:
-        state = {
-            "model": model.state_dict(),
-            "ema": ema.state_dict(),
-            "optimizer": opt.state_dict(),
-            "generator": gen.get_state(),
-            "torch_rng": torch.get_rng_state(),
-            "step": step,
-            "obs_norm": obs_n.state(),
-            "act_norm": act_n.state(),
-            "config": json.dumps(cfg.to_dict()),
-            "meta": json.dumps(meta),
-        }
-        with atomic_output(ckpt_path) as tmp:
-            torch.save(state, tmp)
-        _write_log(run_dir / "train_log.csv", log_rows)
+        for k, m in enumerate(members):
+            save_checkpoint(m.ckpt_path, member_state(k))
+            _write_log(m.run_dir / "train_log.csv", m.log_rows)
 
+    step = members[0].step
     end = cfg.steps if stop_after is None else min(cfg.steps, stop_after)
-    interrupted, loss_acc, n_acc, t_mark, samples = False, 0.0, 0, time.perf_counter(), 0
-    sps, last_loss, val = 0.0, float("nan"), None
-    bar = tqdm(
-        total=cfg.steps,
-        initial=step,
-        desc="train",
-        unit="step",
-        disable=not progress,
-        dynamic_ncols=True,
-    )
-    model.train()
+    B = cfg.batch_size
+    n_c = consistency_count(B, cfg.consistency_fraction)
+    H, A = m0.horizon, m0.action_dim
+    interrupted, n_acc, t_mark, samples = False, 0, time.perf_counter(), 0
+    loss_acc = torch.zeros(K, dtype=torch.float64)
+    sps, last = 0.0, [float("nan")] * K
+    vals: list[float | None] = [None] * K
+    desc = "train" if K == 1 else f"train x{K}"
     try:
-        while step < end:
-            lr = learning_rate(step, cfg)
-            for g in opt.param_groups:
-                g["lr"] = lr
-            rows = torch.randint(len(tr), (cfg.batch_size,), generator=gen, device=device)
-            x1, obs, mask = tr.batch(rows, cfg.joint_noise, gen)
-            loss, _parts = flow_loss(
-                model, ema, x1, obs, mask, gen, cfg.consistency_fraction, cfg.consistency_dt
-            )
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-            opt.step()
-            decay = min(cfg.ema_decay, (1 + step) / (10 + step))
-            with torch.no_grad():
-                for pe, pm in zip(ema.parameters(), model.parameters()):
-                    pe.lerp_(pm, 1.0 - decay)
-            step += 1
-            samples += cfg.batch_size
-            loss_acc += float(loss.detach())
-            n_acc += 1
-            bar.update(1)
-            if step % cfg.log_every == 0 or step == end:
-                now = time.perf_counter()
-                sps = samples / max(now - t_mark, 1e-9)
-                last_loss = loss_acc / n_acc
-                val = (
-                    _validate(ema, va, gen, cfg)
-                    if (step % cfg.checkpoint_every == 0 or step == end)
-                    else None
+        with progress_bar(cfg.steps - step, desc, "step", progress) as bar:
+            while step < end:
+                lr = learning_rate(step, cfg)
+                for g in opt.param_groups:
+                    g["lr"] = lr
+                xs, os_, ms, x0s, ts, tcs = [], [], [], [], [], []
+                for m in members:  # each member draws what a lone run draws, in that order
+                    rows = torch.randint(len(m.tr), (B,), generator=m.gen, device=device)
+                    x1, obs, mask = m.tr.batch(rows, cfg.joint_noise, m.gen)
+                    x0, t, tc = draw_noise((B, H, A), n_c, cfg.consistency_dt, m.gen, device)
+                    xs.append(x1), os_.append(obs), ms.append(mask)
+                    x0s.append(x0), ts.append(t), tcs.append(tc)
+                stack = torch.stack
+                loss, _ = flow_loss(
+                    net,
+                    ema_net,
+                    stack(xs),
+                    stack(os_),
+                    stack(ms),
+                    stack(x0s),
+                    stack(ts),
+                    stack(tcs),
+                    cfg.consistency_dt,
                 )
-                log_rows.append(
-                    [
-                        step,
-                        f"{last_loss:.6f}",
-                        "" if val is None else f"{val:.6f}",
-                        f"{lr:.3e}",
-                        f"{sps:.1f}",
-                    ]
-                )
-                bar.set_postfix(loss=f"{last_loss:.4f}", sps=f"{sps:.0f}")
-                loss_acc, n_acc, samples, t_mark = 0.0, 0, 0, now
-            if step % cfg.checkpoint_every == 0 or step == end:
-                save()
+                opt.zero_grad(set_to_none=True)
+                loss.sum().backward()
+                _clip_per_member([params[n] for n in names], 1.0)
+                opt.step()
+                decay = min(cfg.ema_decay, (1 + step) / (10 + step))
+                with torch.no_grad():
+                    for n in names:
+                        ema_params[n].lerp_(params[n], 1.0 - decay)
+                step += 1
+                for m in members:
+                    m.step = step
+                samples += B
+                loss_acc += loss.detach().double().cpu()
+                n_acc += 1
+                bar.update(1)
+                if step % cfg.log_every == 0 or step == end:
+                    now = time.perf_counter()
+                    sps = samples / max(now - t_mark, 1e-9)
+                    last = (loss_acc / n_acc).tolist()
+                    checkpoint_now = step % cfg.checkpoint_every == 0 or step == end
+                    for k, m in enumerate(members):
+                        vals[k] = (
+                            _validate(call, {n: ema_params[n][k] for n in names}, m.va, m.cfg)
+                            if checkpoint_now
+                            else None
+                        )
+                        m.log_rows.append(
+                            [
+                                step,
+                                f"{last[k]:.6f}",
+                                "" if vals[k] is None else f"{vals[k]:.6f}",
+                                f"{lr:.3e}",
+                                f"{sps:.1f}",
+                            ]
+                        )
+                    bar.set_postfix_str(f"loss={sum(last) / K:.4f} sps={sps * K:.0f}")
+                    loss_acc.zero_()
+                    n_acc, samples, t_mark = 0, 0, now
+                if step % cfg.checkpoint_every == 0 or step == end:
+                    save()
     except KeyboardInterrupt:
         interrupted = True
         save()
-    finally:
-        bar.close()
     if step == cfg.steps:
-        _plot_loss(run_dir / "loss.png", log_rows)
-    return TrainResult(run_dir, step, last_loss, val, sps, count_parameters(model), interrupted)
+        for m in members:
+            _plot_loss(m.run_dir / "loss.png", m.log_rows)
+    return [
+        TrainResult(m.run_dir, step, last[k], vals[k], sps, n_params, interrupted)
+        for k, m in enumerate(members)
+    ]
+
+
+def _clip_per_member(stacked: list[torch.Tensor], max_norm: float) -> None:
+    """``clip_grad_norm_`` for each member on its own: the norm over member k's slices."""
+    grads = [p.grad for p in stacked if p.grad is not None]
+    if not grads:
+        return
+    sq = torch.stack([g.pow(2).flatten(1).sum(1) for g in grads]).sum(0)  # (K,)
+    scale = (max_norm / (sq.sqrt() + 1e-6)).clamp(max=1.0)
+    for g in grads:
+        g.mul_(scale.view(-1, *([1] * (g.dim() - 1))))
+
+
+def _member_optimizer(state: dict, k: int) -> dict:
+    """The AdamW state of member k, in the layout of a lone run's optimiser."""
+    out = {"param_groups": copy.deepcopy(state["param_groups"]), "state": {}}
+    for i, st in state["state"].items():
+        out["state"][i] = {
+            name: (v[k].clone() if torch.is_tensor(v) and v.dim() > 0 else v)
+            for name, v in st.items()
+        }
+    return out
+
+
+def _stack_optimizer(states: list[dict]) -> dict:
+    """Stack lone runs' AdamW states into the ensemble's (inverse of _member_optimizer)."""
+    out = {"param_groups": copy.deepcopy(states[0]["param_groups"]), "state": {}}
+    for i, st in states[0]["state"].items():
+        out["state"][i] = {
+            name: (
+                torch.stack([s["state"][i][name] for s in states])
+                if torch.is_tensor(v) and v.dim() > 0
+                else v
+            )
+            for name, v in st.items()
+        }
+    return out
 
 
 @torch.no_grad()
-def _validate(
-    ema: ChunkDiT, va: _Tensors | None, gen: torch.Generator, cfg: TrainConfig
-) -> float | None:
-    """Flow-matching loss of the EMA model on the validation split (fixed noise seed)."""
+def _validate(call, ema_params: dict, va: _Tensors | None, cfg: TrainConfig) -> float | None:
+    """Flow-matching loss of one member's EMA weights on its validation split (fixed noise)."""
     if va is None:
         return None
-    ema.eval()
     g = torch.Generator(device=va.chunks.device).manual_seed(cfg.seed + 1)
     n = min(len(va), 2048)
     rows = torch.arange(n, device=va.chunks.device)
@@ -332,13 +571,13 @@ def _validate(
     x0 = torch.randn(x1.shape, generator=g, device=x1.device)
     t = torch.rand(n, generator=g, device=x1.device)
     tt = t[:, None, None]
-    v = ema((1 - tt) * x0 + tt * x1, t, obs)
+    v = call(ema_params, (1 - tt) * x0 + tt * x1, t, obs)
     return float(masked_mse(v, x1 - x0, mask))
 
 
 def _write_log(path: Path, rows: list[list]) -> None:
     with atomic_output(path) as tmp, open(tmp, "w", newline="") as fh:
-        w = csv.writer(fh)
+        w = csv.writer(fh, lineterminator="\n")
         w.writerow(LOG_COLUMNS)
         w.writerows(rows)
 
@@ -374,4 +613,4 @@ def _plot_loss(path: Path, rows: list[list]) -> None:
     plt.close(fig)
 
 
-__all__ = ["TrainResult", "learning_rate", "sample", "train"]
+__all__ = ["MemberSpec", "TrainResult", "learning_rate", "train", "train_group"]

@@ -26,16 +26,8 @@ from egospeedup.sim.demos import HandEnv, run_human_demo, run_robot_demo
 from egospeedup.sim.env import UR5eEnv
 from egospeedup.sim.tasks import TASKS
 
-EVAL_SEED_KEY = 915_273_641
-"""Root of the held-out evaluation configurations; demonstrations never draw from it."""
 MAX_ATTEMPTS_FACTOR = 4
 VALID_FRACTION = 0.1
-
-
-def eval_configs(task: str, n: int) -> list[dict]:
-    """The task's fixed held-out evaluation configurations (the first ``n`` of them)."""
-    t = TASKS[task]()
-    return [t.sample_config(np.random.default_rng([EVAL_SEED_KEY, i])) for i in range(n)]
 
 
 @dataclass
@@ -61,6 +53,95 @@ def _check_counts(task: str, robot_demos: int, human_demos: int, seed: int) -> N
         raise UsageError(f"--seed must be between 0 and 2^31 - 1, got {seed}")
 
 
+def _robot_attempt(env: UR5eEnv, ss: np.random.SeedSequence) -> tuple[str, dict | None]:
+    """One robot attempt from its own seed: ('ok', record) or (reason discarded, None)."""
+    rng = np.random.default_rng(ss)
+    cfg = env.task.sample_config(rng)
+    ep = run_robot_demo(env, cfg, rng)
+    if not ep.success:
+        return "robot_failed", None
+    key = env.task.motion_key()
+    try:
+        b = segment_events(
+            ep.actions[:, -1], object_points(key, ep.obs[key]), C.GRIPPER_CLOSED_THRESHOLD
+        )
+    except SegmentationError:
+        return "robot_unsegmented", None
+    return "ok", {"ep": ep, "boundaries": b}
+
+
+def _human_attempt(hand: HandEnv, ss: np.random.SeedSequence) -> tuple[str, np.ndarray | None]:
+    """One human attempt: ('ok', boundaries) or (reason discarded, None)."""
+    rng = np.random.default_rng(ss)
+    ep = run_human_demo(hand, hand.task.sample_config(rng))
+    if not ep.success:
+        return "human_failed", None
+    key = hand.task.motion_key()
+    try:
+        b = segment_events(
+            ep.obs["gripper_cmd"], object_points(key, ep.obs[key]), C.GRIPPER_CLOSED_THRESHOLD
+        )
+    except SegmentationError:
+        return "human_unsegmented", None
+    return "ok", b
+
+
+_WORKER: dict = {}
+"""Per-process simulation of a collect worker (made once by :func:`_init_worker`)."""
+
+
+def _init_worker(task: str) -> None:
+    _WORKER["robot"] = UR5eEnv(task)
+    _WORKER["human"] = HandEnv(task)
+
+
+def _attempt(kind: str, ss: np.random.SeedSequence):
+    if kind == "robot":
+        return _robot_attempt(_WORKER["robot"], ss)
+    return _human_attempt(_WORKER["human"], ss)
+
+
+def _run_attempts(
+    kind: str,
+    wanted: int,
+    seeds: np.random.SeedSequence,
+    pool,
+    workers: int,
+    discarded: dict,
+    bar,
+) -> tuple[list, int]:
+    """Attempts in seed order until ``wanted`` succeed; the same for any number of workers.
+
+    Attempt k draws from the k-th child of ``seeds``. With a pool, attempts are computed
+    ahead in parallel but consumed in order, and everything after the attempt that
+    completes the count is dropped, so the kept demonstrations do not depend on the pool.
+    """
+    limit = MAX_ATTEMPTS_FACTOR * wanted + 10
+    kept: list = []
+    attempts = 0
+    width = 1 if pool is None else 2 * workers
+    while len(kept) < wanted:
+        if attempts >= limit:
+            raise RuntimeError(
+                f"only {len(kept)} of {wanted} {kind} demos succeeded in {attempts} attempts"
+            )
+        batch = seeds.spawn(min(width, limit - attempts))
+        if pool is None:
+            results = (_attempt(kind, ss) for ss in batch)
+        else:
+            results = pool.map(_attempt, [kind] * len(batch), batch)
+        for status, rec in results:
+            if len(kept) >= wanted:
+                break  # computed ahead, not needed
+            attempts += 1
+            if status != "ok":
+                discarded[status] += 1
+                continue
+            kept.append((rec, attempts - 1))
+            bar.update(1)
+    return kept, attempts
+
+
 def collect(
     task: str,
     robot_demos: int,
@@ -68,88 +149,62 @@ def collect(
     seed: int,
     out_dir: str | Path,
     progress: bool = False,
+    workers: int = 1,
 ) -> CollectSummary:
-    """Record ``robot_demos`` robot and ``human_demos`` human demonstrations of ``task``."""
-    from tqdm import tqdm
+    """Record ``robot_demos`` robot and ``human_demos`` human demonstrations of ``task``.
+
+    ``workers`` processes run attempts in parallel; the files are the same for any number.
+    """
+    from concurrent.futures import ProcessPoolExecutor
+
+    from egospeedup.display import progress_bar
 
     _check_counts(task, robot_demos, human_demos, seed)
+    if not 1 <= workers <= 64:
+        raise UsageError(f"--workers must be between 1 and 64, got {workers}")
     out_dir = Path(out_dir)
     root = np.random.SeedSequence(seed)
     robot_ss, human_ss = root.spawn(2)
-    env = UR5eEnv(task)
-    key = env.task.motion_key()
     discarded = {
         "robot_failed": 0,
         "robot_unsegmented": 0,
         "human_failed": 0,
         "human_unsegmented": 0,
     }
-
-    episodes: dict[str, dict] = {}
-    attempts = 0
-    bar = tqdm(total=robot_demos, desc=f"{task} robot demos", unit="demo", disable=not progress)
-    while len(episodes) < robot_demos:
-        if attempts >= MAX_ATTEMPTS_FACTOR * robot_demos + 10:
-            raise RuntimeError(
-                f"only {len(episodes)} of {robot_demos} robot demos succeeded in {attempts} attempts"
+    if workers > 1:
+        pool = ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(task,))
+    else:
+        pool = None
+        _init_worker(task)
+    try:
+        with progress_bar(robot_demos, f"{task} robot demos", "demo", progress) as bar:
+            robot, robot_attempts = _run_attempts(
+                "robot", robot_demos, robot_ss, pool, workers, discarded, bar
             )
-        rng = np.random.default_rng(robot_ss.spawn(1)[0])
-        attempts += 1
-        cfg = env.task.sample_config(rng)
-        ep = run_robot_demo(env, cfg, rng)
-        if not ep.success:
-            discarded["robot_failed"] += 1
-            continue
-        try:
-            b = segment_events(
-                ep.actions[:, -1], object_points(key, ep.obs[key]), C.GRIPPER_CLOSED_THRESHOLD
+        with progress_bar(human_demos, f"{task} human demos", "demo", progress) as bar:
+            human_runs, human_attempts = _run_attempts(
+                "human", human_demos, human_ss, pool, workers, discarded, bar
             )
-        except SegmentationError:
-            discarded["robot_unsegmented"] += 1
-            continue
-        episodes[f"demo_{len(episodes)}"] = {"ep": ep, "boundaries": b, "attempt": attempts - 1}
-        bar.update(1)
-    bar.close()
-    robot_attempts = attempts
-
-    hand = HandEnv(task)
-    human: dict[str, np.ndarray] = {}
-    attempts = 0
-    bar = tqdm(total=human_demos, desc=f"{task} human demos", unit="demo", disable=not progress)
-    while len(human) < human_demos:
-        if attempts >= MAX_ATTEMPTS_FACTOR * human_demos + 10:
-            raise RuntimeError(
-                f"only {len(human)} of {human_demos} human demos succeeded in {attempts} attempts"
-            )
-        rng = np.random.default_rng(human_ss.spawn(1)[0])
-        attempts += 1
-        ep = run_human_demo(hand, hand.task.sample_config(rng))
-        if not ep.success:
-            discarded["human_failed"] += 1
-            continue
-        try:
-            b = segment_events(
-                ep.obs["gripper_cmd"], object_points(key, ep.obs[key]), C.GRIPPER_CLOSED_THRESHOLD
-            )
-        except SegmentationError:
-            discarded["human_unsegmented"] += 1
-            continue
-        human[f"human_{len(human)}"] = b
-        bar.update(1)
-    bar.close()
-
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+    episodes = {
+        f"demo_{i}": {"ep": rec["ep"], "boundaries": rec["boundaries"], "attempt": a}
+        for i, (rec, a) in enumerate(robot)
+    }
+    human = {f"human_{i}": b for i, (b, _) in enumerate(human_runs)}
     summary = CollectSummary(
         robot_path=out_dir / "robot.h5",
         human_path=out_dir / "human.csv",
         robot_kept=len(episodes),
         robot_attempts=robot_attempts,
         human_kept=len(human),
-        human_attempts=attempts,
+        human_attempts=human_attempts,
         robot_steps=sum(len(e["ep"].actions) for e in episodes.values()),
         discarded=discarded,
     )
     _write_robot(summary.robot_path, task, seed, episodes, summary)
-    write_phase_table(summary.human_path, human, env.task.phase_names)
+    write_phase_table(summary.human_path, human, TASKS[task].phase_names)
     return summary
 
 
@@ -207,6 +262,9 @@ def _write_robot(path: Path, task: str, seed: int, episodes: dict, summary: Coll
             obs = g.create_group("obs")
             for k, v in ep.obs.items():
                 obs.create_dataset(k, data=v, **comp)
+            nxt = g.create_group("next_obs")  # robomimic: next_obs[t] = obs[t + 1]
+            for k, v in ep.next_obs.items():
+                nxt.create_dataset(k, data=v, **comp)
         mask = f.create_group("mask")
         mask.create_dataset("train", data=np.array(train, dtype="S"))
         mask.create_dataset("valid", data=np.array(valid, dtype="S"))

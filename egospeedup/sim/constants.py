@@ -49,7 +49,23 @@ GRIPPER_KP = 4000.0
 
 ACTION_DIM = 7
 """6 joint-position targets and 1 gripper command (0 open, 1 closed)."""
+ARM_ACTION = slice(0, 6)
+"""The joint-position targets in an action."""
+GRIPPER_ACTION = 6
+"""Index of the gripper command in an action."""
 GRIPPER_CLOSED_THRESHOLD = 0.5
 """A gripper command above this counts as 'closed' (used by segmentation)."""
 TCP_OFFSET = 0.165
 """Tool centre point: between the fingertips, this far from the flange along its axis (m)."""
+GRIPPER_SETTLE = 0.5
+"""Seconds the operator waits after a gripper command for the fingers to travel (the full
+stroke takes 0.025 m / 0.15 m/s = 0.17 s, plus force build-up), before any further wait."""
+
+TASK_NAMES: tuple[str, ...] = ("block", "rope")
+"""The simulated tasks."""
+TASK_PHASES: dict[str, tuple[str, ...]] = {
+    "block": ("approach", "grasp", "place", "release"),
+    "rope": ("approach", "grasp", "straighten", "release"),
+}
+"""Each task's phase names, as in the paper (Sec. V-A); the phase schema every
+demonstration, tempo table, plot and report of that task uses."""

@@ -33,12 +33,111 @@ from egospeedup.sim.ik import TcpIK, down_rotation
 from egospeedup.sim.scene import build_hand_spec
 from egospeedup.sim.tasks import Waypoint
 
-FITTS_A = 0.1
-FITTS_B = 0.15
-HUMAN_CARRY_ACCEL = 2.5
-"""Peak acceleration (m/s^2) of a human minimum-jerk move that carries a load."""
-ROBOT_SPEED = {"free": (0.07, 0.10), "carry": (0.045, 0.065), "precise": (0.025, 0.035)}
-"""Operator TCP speed ranges (m/s) per kind of move."""
+PAPER_NOMINAL_TIME = {"block": 14.48, "rope": 14.76}
+"""Mean successful execution time (s) of the paper's Nominal policies (Table I): the pace
+of its teleoperated robot demonstrations, which the operator model below is set to."""
+PAPER_TEMPO = {"block": (2.1, 1.2, 1.2, 1.2), "rope": (6.0, 3.6, 4.6, 1.0)}
+"""The paper's human-derived phase tempo profiles (Sec. V, "Phase-Wise Tempo Profiles",
+recorded steps, human ~20 Hz, robot 10 Hz), which the human model below is set to."""
+
+
+@dataclass(frozen=True)
+class OperatorTiming:
+    """Pace of the simulated teleoperator on one task (seconds, metres per second).
+
+    Attributes:
+        speed: TCP cruise speed range per kind of move (``free``, ``carry``, ``precise``).
+        hesitate_p: probability of a hesitation before a precise move or a gripper action.
+        hesitate: its duration range.
+        close_wait: the confirmation wait after commanding the gripper closed (on top of
+            ``GRIPPER_SETTLE``), before the operator moves on.
+        open_wait: the wait after commanding the gripper open (on top of ``GRIPPER_SETTLE``).
+        final_hold: how long the operator holds still at the end.
+        phase_speed: a factor on ``speed`` per phase of the move (approach, grasp,
+            manipulation, release).
+    """
+
+    speed: dict[str, tuple[float, float]]
+    hesitate_p: float
+    hesitate: tuple[float, float]
+    close_wait: tuple[float, float]
+    open_wait: tuple[float, float]
+    final_hold: float
+    phase_speed: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+
+
+OPERATOR: dict[str, OperatorTiming] = {
+    # Set so that a demonstration lasts ~14.5 s on average (PAPER_NOMINAL_TIME), twice
+    # the pace of the first model (28-35 s), with the same ramps, hesitations and noise.
+    "block": OperatorTiming(
+        speed={"free": (0.15, 0.21), "carry": (0.17, 0.23), "precise": (0.06, 0.08)},
+        hesitate_p=0.7,
+        hesitate=(0.2, 0.6),
+        close_wait=(0.4, 0.8),
+        open_wait=(0.1, 0.3),
+        final_hold=0.3,
+    ),
+    # Set to ~14.8 s (PAPER_NOMINAL_TIME); a long, careful approach and grasp check on the
+    # thin rope, a brisk release (so that the release tempo clamps to ~1, PAPER_TEMPO).
+    "rope": OperatorTiming(
+        speed={"free": (0.115, 0.16), "carry": (0.045, 0.065), "precise": (0.035, 0.045)},
+        hesitate_p=0.7,
+        hesitate=(0.3, 1.0),
+        close_wait=(1.2, 1.8),
+        open_wait=(0.1, 0.3),
+        final_hold=0.2,
+        phase_speed=(1.0, 1.0, 0.52, 2.0),
+    ),
+}
+"""The teleoperator's pace per task."""
+
+
+@dataclass(frozen=True)
+class HumanTiming:
+    """Timing model of the human demonstrator on one task.
+
+    Every move is minimum-jerk with the Fitts' law duration ``a + b log2(D / W + 1)``
+    (``a`` s, ``b`` s/bit), per phase of the move; a move that carries a load is also kept
+    under the peak acceleration ``carry_accel`` (m/s^2); a gripper action takes the
+    fingers' travel time plus ``grip_reaction`` s; the demonstrator holds still
+    ``final_hold`` s at the end.
+    """
+
+    fitts_a: tuple[float, float, float, float]
+    fitts_b: tuple[float, float, float, float]
+    carry_accel: float
+    grip_reaction: tuple[float, float]
+    final_hold: float
+
+    def fitts_time(self, distance: float, width: float, phase: int) -> float:
+        """Fitts' law movement time (s), Shannon form, with this phase's constants."""
+        return self.fitts_a[phase] + self.fitts_b[phase] * np.log2(
+            distance / max(width, 1e-4) + 1.0
+        )
+
+
+HUMAN: dict[str, HumanTiming] = {
+    # a = 0.1 s, b = 0.15 s/bit are typical reaching values; Block's later phases are
+    # slower (a person carries a loose tower carefully) so that the tempo profile is
+    # ~2.1, 1.2, 1.2, 1.2 (PAPER_TEMPO["block"]).
+    "block": HumanTiming(
+        fitts_a=(0.1, 0.1, 0.1, 0.1),
+        fitts_b=(0.10, 0.15, 0.15, 0.15),
+        carry_accel=1.5,
+        grip_reaction=(0.25, 0.15),
+        final_hold=0.3,
+    ),
+    # Fast reaching and a fast swing of the rope, a slow, watchful release, so that the
+    # tempo profile is ~6, 3.6, 4.6, 1 (PAPER_TEMPO["rope"]).
+    "rope": HumanTiming(
+        fitts_a=(0.03, 0.05, 0.06, 0.1),
+        fitts_b=(0.04, 0.05, 0.12, 0.15),
+        carry_accel=3.0,
+        grip_reaction=(0.05, 0.6),
+        final_hold=0.6,
+    ),
+}
+"""The human demonstrator's timing per task."""
 
 
 def min_jerk(tau: NDArray) -> NDArray:
@@ -47,16 +146,12 @@ def min_jerk(tau: NDArray) -> NDArray:
     return t**3 * (10 - 15 * t + 6 * t**2)
 
 
-def fitts_time(distance: float, width: float) -> float:
-    """Fitts' law movement time (s), Shannon form."""
-    return FITTS_A + FITTS_B * np.log2(distance / max(width, 1e-4) + 1.0)
-
-
 @dataclass
 class Episode:
     """A recorded demonstration."""
 
     obs: dict[str, NDArray]
+    next_obs: dict[str, NDArray] | None
     actions: NDArray
     states: NDArray | None
     success: bool
@@ -93,7 +188,11 @@ def _puck_profile(dist: float, speed: float, dt: float) -> NDArray:
 
 
 def _operator_path(
-    plan: list[Waypoint], start: NDArray, start_yaw: float, rng: np.random.Generator
+    plan: list[Waypoint],
+    start: NDArray,
+    start_yaw: float,
+    rng: np.random.Generator,
+    timing: OperatorTiming,
 ) -> list[tuple[NDArray, float, float]]:
     """10 Hz TCP targets (pos, yaw, grip) of a careful operator following ``plan``."""
     dt = C.CTRL_DT
@@ -108,15 +207,16 @@ def _operator_path(
 
     for wp in plan:
         target = np.array(wp.pos)
-        if wp.kind in ("precise", "grip") and rng.random() < 0.7:
-            hold(rng.uniform(0.3, 1.0))
+        if wp.kind in ("precise", "grip") and rng.random() < timing.hesitate_p:
+            hold(rng.uniform(*timing.hesitate))
         if wp.kind == "grip":
             grip = wp.grip
-            hold(0.5 + (rng.uniform(0.6, 1.2) if wp.grip > 0.5 else rng.uniform(0.2, 0.5)))
+            wait = timing.close_wait if wp.grip > 0.5 else timing.open_wait
+            hold(C.GRIPPER_SETTLE + rng.uniform(*wait))
             continue
-        lo, hi = ROBOT_SPEED[wp.kind]
+        lo, hi = timing.speed[wp.kind]
         dist = float(np.linalg.norm(target - pos))
-        s = _puck_profile(dist, rng.uniform(lo, hi), dt)
+        s = _puck_profile(dist, rng.uniform(lo, hi) * timing.phase_speed[wp.phase], dt)
         p0, y0 = pos.copy(), yaw
         n = len(s)
         for k in range(n):
@@ -126,7 +226,7 @@ def _operator_path(
             out.append((p, y0 + s[k] * (wp.yaw - y0), grip))
         pos, yaw = target, wp.yaw
         out.append((pos.copy(), yaw, grip))
-    hold(0.5)
+    hold(timing.final_hold)
     return out
 
 
@@ -137,7 +237,7 @@ def run_robot_demo(env: UR5eEnv, config: dict, rng: np.random.Generator) -> Epis
     q_start = env.start_qpos(config)
     obs = env.reset(config, arm_qpos=q_start)
     plan = task.plan(config, env.data)
-    path = _operator_path(plan, np.array(config["tcp_start"]), 0.0, rng)
+    path = _operator_path(plan, np.array(config["tcp_start"]), 0.0, rng, OPERATOR[task.name])
     monitor = task.monitor(env.data)
     q = q_start
     rec_obs: dict[str, list] = {k: [] for k in obs}
@@ -152,10 +252,12 @@ def run_robot_demo(env: UR5eEnv, config: dict, rng: np.random.Generator) -> Epis
         obs = env.step(action)
         monitor.update()
         if env.has_nan():
-            return Episode({}, np.zeros((0, 7)), None, False, "nan", config)
+            return Episode({}, None, np.zeros((0, C.ACTION_DIM)), None, False, "nan", config)
     success, failure = monitor.outcome()
+    rec = {k: np.asarray(v) for k, v in rec_obs.items()}
     return Episode(
-        {k: np.asarray(v) for k, v in rec_obs.items()},
+        rec,
+        {k: np.concatenate([v[1:], np.asarray(obs[k])[None]]) for k, v in rec.items()},
         np.asarray(actions),
         np.asarray(states),
         success,
@@ -205,18 +307,21 @@ class HandEnv:
         d.time = 0.0
 
 
-def _human_moves(plan: list[Waypoint], start: NDArray) -> list[tuple[Waypoint, float]]:
+def _human_moves(
+    plan: list[Waypoint], start: NDArray, timing: HumanTiming
+) -> list[tuple[Waypoint, float]]:
     """(waypoint, duration) of each human move under the stated timing model."""
     out = []
     pos = np.array(start, dtype=float)
     for wp in plan:
         if wp.kind == "grip":
-            out.append((wp, C.GRIPPER_STROKE / 2 / C.GRIPPER_SPEED + 0.15))
+            reaction = timing.grip_reaction[0 if wp.grip > 0.5 else 1]
+            out.append((wp, C.GRIPPER_STROKE / 2 / C.GRIPPER_SPEED + reaction))
             continue
         dist = float(np.linalg.norm(np.array(wp.pos) - pos))
-        dur = fitts_time(dist, wp.width)
+        dur = timing.fitts_time(dist, wp.width, wp.phase)
         if wp.kind == "carry":  # min-jerk peak acceleration is 5.77 D / T^2
-            dur = max(dur, float(np.sqrt(5.77 * dist / HUMAN_CARRY_ACCEL)))
+            dur = max(dur, float(np.sqrt(5.77 * dist / timing.carry_accel)))
         out.append((wp, dur))
         pos = np.array(wp.pos)
     return out
@@ -227,7 +332,8 @@ def run_human_demo(hand: HandEnv, config: dict) -> Episode:
     task, m, d = hand.task, hand.model, hand.data
     hand.reset(config)
     plan = task.plan(config, d)
-    moves = _human_moves(plan, np.array(config["tcp_start"]))
+    timing = HUMAN[task.name]
+    moves = _human_moves(plan, np.array(config["tcp_start"]), timing)
     rec_every = round(C.HUMAN_DT / hand.sim_dt)
     monitor = task.monitor(d)
     pos, yaw, grip = np.array(config["tcp_start"], dtype=float), 0.0, 0.0
@@ -250,7 +356,7 @@ def run_human_demo(hand: HandEnv, config: dict) -> Episode:
         mujoco.mj_step(m, d)
         step += 1
 
-    for wp, dur in [*moves, (plan[-1], 0.3)]:
+    for wp, dur in [*moves, (plan[-1], timing.final_hold)]:
         n = max(1, round(dur / hand.sim_dt))
         p0, y0 = pos.copy(), yaw
         if wp.kind == "grip":
@@ -262,4 +368,4 @@ def run_human_demo(hand: HandEnv, config: dict) -> Episode:
         pos, yaw = target, wp.yaw
     success, failure = monitor.outcome()
     obs = {"gripper_cmd": np.asarray(grips), key: np.asarray(objs)}
-    return Episode(obs, np.asarray(grips)[:, None], None, success, failure, config)
+    return Episode(obs, None, np.asarray(grips)[:, None], None, success, failure, config)

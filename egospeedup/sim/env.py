@@ -145,13 +145,18 @@ class UR5eEnv:
 
     # --------------------------------------------------------------- observe
     def observe(self) -> dict[str, NDArray]:
-        """Low-dimensional observations: joint positions, gripper opening (m), object state."""
+        """Low-dimensional observations: joint positions, gripper opening (m), the TCP
+        position (world frame, m), the object state, and the task's object positions
+        relative to the TCP (as robomimic's ``robot0_eef_pos`` / ``gripper_to_cube_pos``)."""
         d = self.data
+        tcp = d.site_xpos[self.tcp_site].copy()
         obs = {
             "joint_pos": d.qpos[self.arm_qpos].copy(),
             "gripper": np.array([d.qpos[self.finger_qpos].sum()]),
+            "tcp_pos": tcp,
         }
         obs.update(self.task.object_obs(d))
+        obs.update(self.task.relative_obs(d, tcp))
         return obs
 
     def tcp_pos(self) -> NDArray[np.float64]:

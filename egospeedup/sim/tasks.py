@@ -1,6 +1,7 @@
 """The Block and Rope tasks: objects, configurations, plans, success and failure.
 
-Both share the phase schema approach, grasp, manipulate, release. Success and failure
+Both have four phases, approach, grasp, manipulation (Block: place, Rope: straighten) and
+release (``constants.TASK_PHASES``). Success and failure
 are read from the simulator state only (object poses, finger contacts); nothing here
 knows which method produced the motion.
 
@@ -25,8 +26,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from egospeedup.sim import constants as C
-
-PHASES: tuple[str, ...] = ("approach", "grasp", "manipulate", "release")
 
 
 @dataclass(frozen=True)
@@ -80,7 +79,7 @@ class BlockTask:
     """Pick a base block carrying a two-block tower and place it in a tray."""
 
     name = "block"
-    phase_names = PHASES
+    phase_names = C.TASK_PHASES["block"]
     failure_kinds: tuple[str, ...] = ("picking", "unstable_placement")
     time_limit = 40.0
 
@@ -176,6 +175,13 @@ class BlockTask:
         )
         return {"block_poses": poses, "tray_pos": data.xpos[self.tray_body].copy()}
 
+    def relative_obs(self, data: mujoco.MjData, tcp: NDArray) -> dict[str, NDArray]:
+        """The base block's and the tray's positions minus the TCP position (m)."""
+        return {
+            "block_rel": data.xpos[self.body["base_block"]] - tcp,
+            "tray_rel": data.xpos[self.tray_body] - tcp,
+        }
+
     def motion_key(self) -> str:
         return "block_poses"
 
@@ -265,7 +271,7 @@ class RopeTask:
     """Grasp a curved rope near one end and straighten it."""
 
     name = "rope"
-    phase_names = PHASES
+    phase_names = C.TASK_PHASES["rope"]
     failure_kinds: tuple[str, ...] = ("grasping", "straightening")
     time_limit = 40.0
 
@@ -356,6 +362,11 @@ class RopeTask:
         kp = self.keypoints(data)[::2]
         return {"rope_keypoints": kp.ravel().copy()}
 
+    def relative_obs(self, data: mujoco.MjData, tcp: NDArray) -> dict[str, NDArray]:
+        """The grasp point (middle of segment ``GRASP_SEGMENT``) minus the TCP position (m)."""
+        kp = self.keypoints(data)
+        return {"grasp_rel": 0.5 * (kp[GRASP_SEGMENT] + kp[GRASP_SEGMENT + 1]) - tcp}
+
     def motion_key(self) -> str:
         return "rope_keypoints"
 
@@ -423,6 +434,15 @@ class RopeMonitor:
 
 
 TASKS = {"block": BlockTask, "rope": RopeTask}
+
+EVAL_SEED_KEY = 915_273_641
+"""Root of the held-out evaluation configurations; demonstrations never draw from it."""
+
+
+def eval_configs(task: str, n: int) -> list[dict]:
+    """The task's fixed held-out evaluation configurations (the first ``n`` of them)."""
+    t = TASKS[task]()
+    return [t.sample_config(np.random.default_rng([EVAL_SEED_KEY, i])) for i in range(n)]
 
 
 def make_task(name: str):

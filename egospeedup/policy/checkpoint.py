@@ -1,0 +1,180 @@
+"""A run directory on disk: its checkpoint and its typed metadata, in one place.
+
+A run directory (from ``egospeedup train``) holds ``config.json`` (the resolved
+:class:`TrainConfig`, the :class:`RunMeta`, the data file's fingerprint, provenance),
+``checkpoint.pt`` (weights, EMA weights, optimiser, step, RNG states, normalisers; the
+config and meta again as JSON strings, so the checkpoint alone is enough to run the
+policy; loadable with ``weights_only=True``), ``train_log.csv`` and ``loss.png``.
+
+Training (:mod:`egospeedup.policy.train`) writes it, inference
+(:mod:`egospeedup.policy.policy`) and evaluation read it through :func:`load_checkpoint`
+and :func:`read_run_config`; neither imports the other.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from egospeedup.errors import InputError
+
+CHECKPOINT = "checkpoint.pt"
+CONFIG = "config.json"
+
+
+@dataclass(frozen=True)
+class RunMeta:
+    """What a run learned from its data: shapes, keys and the relative frame.
+
+    Attributes:
+        obs_keys, obs_dims: the observation keys, concatenated in this order, and sizes.
+        obs_dim: their total size D.
+        action_dim: A; horizon: H (chunk length).
+        retimed: whether the targets came from a retimed file's ``action_chunks``.
+        episodes, train_samples, valid_samples: sizes of the data and the split.
+        relative: where the current joint positions sit in the observation vector when
+            joint targets are predicted relative to them (``{"key", "offset", "dims"}``),
+            else None (absolute targets).
+    """
+
+    obs_keys: tuple[str, ...]
+    obs_dims: tuple[int, ...]
+    obs_dim: int
+    action_dim: int
+    horizon: int
+    retimed: bool
+    episodes: int
+    train_samples: int
+    valid_samples: int
+    relative: dict | None
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["obs_keys"], d["obs_dims"] = list(self.obs_keys), list(self.obs_dims)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> RunMeta:
+        known = {f.name for f in fields(cls)}
+        kw = {k: v for k, v in d.items() if k in known}
+        kw["obs_keys"] = tuple(kw["obs_keys"])
+        kw["obs_dims"] = tuple(int(x) for x in kw["obs_dims"])
+        return cls(**kw)
+
+
+def relative_frame(
+    obs_keys: list[str], obs_dims: list[int], action_dim: int, key: str
+) -> dict | None:
+    """Where the observation ``key`` (the current joint positions) sits in the observation
+    vector, if the run predicts joint targets relative to it; None: absolute targets."""
+    if not key or key not in obs_keys:
+        return None
+    i = obs_keys.index(key)
+    if obs_dims[i] > action_dim:
+        return None
+    return {"key": key, "offset": int(sum(obs_dims[:i])), "dims": int(obs_dims[i])}
+
+
+def chunk_base(obs: np.ndarray, rel: dict | None, action_dim: int) -> np.ndarray:
+    """(N, A) offsets of the relative frame: targets are ``chunk - base`` in training and
+    ``prediction + base`` at inference. The current joint positions sit in the first
+    ``rel["dims"]`` action dimensions, zeros elsewhere (all zeros when ``rel`` is None).
+
+    Args:
+        obs: (N, D) observation vectors (the latest step of each sample's history).
+    """
+    base = np.zeros((obs.shape[0], action_dim), dtype=np.float32)
+    if rel is not None:
+        base[:, : rel["dims"]] = obs[:, rel["offset"] : rel["offset"] + rel["dims"]]
+    return base
+
+
+def build_model(meta: RunMeta, cfg):
+    """The network of a run (``cfg``: its :class:`TrainConfig`)."""
+    from egospeedup.policy.network import ChunkDiT, ChunkMLP
+
+    if cfg.backbone == "mlp":
+        return ChunkMLP(
+            meta.action_dim,
+            meta.obs_dim,
+            meta.horizon,
+            cfg.obs_steps,
+            cfg.mlp_width,
+            cfg.mlp_layers,
+            cfg.dropout,
+        )
+    return ChunkDiT(
+        meta.action_dim,
+        meta.obs_dim,
+        meta.horizon,
+        cfg.obs_steps,
+        cfg.d_model,
+        cfg.n_layers,
+        cfg.n_heads,
+        cfg.dropout,
+    )
+
+
+def read_run_config(run_dir: str | Path) -> dict:
+    """``config.json`` of a run directory, with a clear error when it is not one.
+
+    Raises:
+        InputError: the folder does not exist, is not a folder, or holds no run.
+    """
+    run_dir = Path(run_dir)
+    if not run_dir.exists():
+        raise InputError(run_dir, "", "no such run folder")
+    if not run_dir.is_dir():
+        raise InputError(run_dir, "", "is a file; expected a run folder from `egospeedup train`")
+    missing = [n for n in (CHECKPOINT, CONFIG) if not (run_dir / n).is_file()]
+    if missing:
+        raise InputError(
+            run_dir,
+            "",
+            f"is not a run folder (no {' or '.join(missing)}); expected the output folder of "
+            "`egospeedup train`",
+        )
+    try:
+        return json.loads((run_dir / CONFIG).read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(run_dir / CONFIG, "", f"cannot be read as JSON ({exc})") from None
+
+
+def save_checkpoint(path: Path, state: dict) -> None:
+    """Write a checkpoint atomically (temporary file, then rename)."""
+    import torch
+
+    from egospeedup.atomic import atomic_output
+
+    with atomic_output(path) as tmp:
+        torch.save(state, tmp)
+
+
+def load_checkpoint(run_dir: str | Path, device: str = "cpu") -> dict:
+    """The checkpoint of a run directory, with ``config`` and ``meta`` decoded.
+
+    Returns the stored dict with ``config`` a :class:`TrainConfig` and ``meta`` a
+    :class:`RunMeta`.
+
+    Raises:
+        InputError: no run there, or a file that is not an egospeedup checkpoint.
+    """
+    import torch
+
+    from egospeedup.policy.config import TrainConfig
+
+    run_dir = Path(run_dir)
+    read_run_config(run_dir)
+    path = run_dir / CHECKPOINT
+    try:
+        ck = torch.load(path, map_location=device, weights_only=True)
+        ck["config"] = TrainConfig.from_dict(json.loads(ck["config"]))
+        ck["meta"] = RunMeta.from_dict(json.loads(ck["meta"]))
+    except Exception as exc:  # a corrupt or foreign file
+        raise InputError(
+            path, "", f"cannot be loaded as an egospeedup checkpoint ({type(exc).__name__})"
+        ) from None
+    return ck
