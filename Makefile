@@ -31,12 +31,12 @@ format: install
 	$(BIN)/ruff format egospeedup tests bench
 	$(BIN)/ruff check --fix egospeedup tests bench
 
-DEMO_STEPS ?= 4000
+DEMO_STEPS ?= 3000
 DEMO_TRIALS ?= 20
 VIDEO ?= 0
 
 # The whole pipeline on the bundled Block data, with a small training budget: Nominal and
-# EgoSpeedUp trained together in one process, then evaluated on the same paired trials.
+# EgoSpeedUp trained side by side (one core each), then evaluated on the same paired trials.
 demo: install
 	@mkdir -p $(OUT)
 	@date +%s > $(OUT)/.t0
@@ -46,7 +46,9 @@ demo: install
 	$(BIN)/egospeedup eval --task block --replay $(OUT)/nominal.h5 --episodes 10 -o $(OUT)/replay_nominal
 	$(BIN)/egospeedup eval --task block --replay $(OUT)/egospeedup.h5 --episodes 10 -o $(OUT)/replay_egospeedup
 	rm -rf $(OUT)/runs
-	$(BIN)/egospeedup train $(OUT)/nominal.h5 $(OUT)/egospeedup.h5 -o $(OUT)/runs --steps $(DEMO_STEPS)
+	$(BIN)/egospeedup train $(OUT)/nominal.h5 -o $(OUT)/runs/nominal --steps $(DEMO_STEPS) --threads 1 & p1=$$!; \
+	$(BIN)/egospeedup train $(OUT)/egospeedup.h5 -o $(OUT)/runs/egospeedup --steps $(DEMO_STEPS) --threads 1 & p2=$$!; \
+	wait $$p1 && wait $$p2
 	$(BIN)/egospeedup eval $(OUT)/runs/nominal $(OUT)/runs/egospeedup --task block --trials $(DEMO_TRIALS) --workers 2 -o $(OUT)/eval --video $(VIDEO)
 	@echo "demo outputs in $(OUT)/ (table: $(OUT)/eval/table.md); $$(( $$(date +%s) - $$(cat $(OUT)/.t0) )) s"
 
@@ -80,6 +82,7 @@ bench: install
 	$(PY) bench/bench_retime.py
 	$(PY) bench/bench_sim.py
 	$(PY) bench/bench_policy.py
+	$(PY) bench/bench_train.py
 
 sweep: install
 	$(PY) bench/tempo_sweep.py

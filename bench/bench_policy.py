@@ -47,7 +47,7 @@ def main() -> None:
         )
         torch.set_num_threads(1)
         pol = Policy(Path(tmp) / "run")
-        obs = np.zeros((pol.obs_steps, pol.meta["obs_dim"]), np.float32)
+        obs = np.zeros((pol.obs_steps, pol.meta.obs_dim), np.float32)
         for steps in (10, 2, 1):
             for _ in range(5):
                 pol.predict(obs, flow_steps=steps)

@@ -5,7 +5,7 @@ Trains K members (seeds 0..K-1) of the bundled Block data for a few hundred step
 given batch sizes. Samples/s are measured by the training loop itself (data loading, hashing and plotting
 excluded).
 
-    .venv/bin/python bench/bench_train.py [--steps 200] [--batch 64 256] [--k 1 2 4 6] [--threads 2]
+    .venv/bin/python bench/bench_train.py [--steps 200] [--batch 64 256] [--k 1 2 4 6] [--threads 2] [--backbone dit|mlp]
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--consistency", type=float, default=None)
+    ap.add_argument("--backbone", default="dit", choices=["dit", "mlp"])
     args = ap.parse_args()
     print("| batch | K | s/step | samples/s per member | aggregate samples/s | vs K=1 |")
     print("| --- | --- | --- | --- | --- | --- |")
@@ -45,6 +46,7 @@ def main() -> None:
                 device=args.device,
                 checkpoint_every=10**9,
                 log_every=args.steps,
+                backbone=args.backbone,
             )
             if args.consistency is not None:
                 cfg = replace(cfg, consistency_fraction=args.consistency)

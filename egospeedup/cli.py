@@ -370,8 +370,11 @@ def train(
         ),
     ] = None,
     backbone: Annotated[
-        Backbone, typer.Option(help="Velocity network: mlp (fast on a CPU) or dit (as the paper).")
-    ] = Backbone.mlp,
+        Backbone,
+        typer.Option(
+            help="Velocity network: dit (as the paper's DiTX) or mlp (faster, less precise)."
+        ),
+    ] = Backbone.dit,
     checkpoint_every: Annotated[
         int, typer.Option(min=1, help="Save a checkpoint every K steps.")
     ] = 1000,

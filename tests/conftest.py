@@ -68,8 +68,9 @@ def tiny_run(tmp_path_factory):
     collect("block", 2, 1, 3, tmp / "data")
     cfg = TrainConfig(
         steps=20,
-        mlp_width=32,
-        mlp_layers=1,
+        d_model=16,
+        n_layers=1,
+        n_heads=2,
         checkpoint_every=20,
         log_every=10,
         warmup_steps=5,

@@ -49,6 +49,7 @@ def small_cfg(**kw) -> TrainConfig:
         lr=2e-3,
         lr_final=2e-4,
         warmup_steps=50,
+        backbone="mlp",
         mlp_width=64,
         mlp_layers=2,
         checkpoint_every=400,
@@ -220,15 +221,27 @@ def test_normalizer_range_and_min_span():
     torch.testing.assert_close(m.encode(x), y)
 
 
-def test_seeds_trained_together_equal_lone_runs(tmp_path):
+@pytest.mark.parametrize("backbone", ["mlp", "dit"])
+def test_seeds_trained_together_equal_lone_runs(tmp_path, backbone):
     """Seed k in a group draws exactly what a lone run with seed k draws (same split,
-    initial weights, batches and noise); weights differ only by float reassociation."""
+    initial weights, batches and noise); weights differ only by float reassociation.
+    The MLP runs as batched matmuls, the DiT under torch.func.vmap."""
     from dataclasses import replace
 
     from egospeedup.policy.train import MemberSpec, train_group
 
     data = toy_file(tmp_path / "toy.h5", episodes=4, T=20)
-    cfg = small_cfg(steps=6, checkpoint_every=3, log_every=3, mlp_width=32, mlp_layers=1)
+    cfg = small_cfg(
+        steps=6,
+        checkpoint_every=3,
+        log_every=3,
+        backbone=backbone,
+        mlp_width=32,
+        mlp_layers=1,
+        d_model=16,
+        n_layers=1,
+        n_heads=2,
+    )
     train(data, tmp_path / "lone", replace(cfg, seed=1))
     group = [MemberSpec(data, tmp_path / f"g{s}", replace(cfg, seed=s)) for s in (0, 1)]
     train_group(group)
@@ -295,3 +308,51 @@ def test_gripper_hysteresis_keeps_state_between_thresholds(toy_run):
     seq = [0.5, 0.7, 0.5, 0.45, 0.3, 0.55, 0.61]
     out = [pol._decode(np.array([v, 0.0]))[0] for v in seq]
     assert out == [0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 1.0]
+
+
+def test_cli_trains_seeds_and_files_in_one_process(tmp_path, cli):
+    a = toy_file(tmp_path / "a.h5", episodes=3, T=12)
+    b = toy_file(tmp_path / "b.h5", episodes=3, T=12, seed=2)
+    common = ["--steps", 2, "--batch-size", 8, "--checkpoint-every", 2, "--backbone", "mlp"]
+    rc, out, err = cli("train", a, "-o", tmp_path / "one", *common)
+    assert rc == 0, err
+    assert (tmp_path / "one" / "checkpoint.pt").is_file()  # one seed: OUTPUT is the run
+    rc, out, err = cli("train", a, b, "-o", tmp_path / "many", "--seed", 0, "--seed", 3, *common)
+    assert rc == 0, err
+    for name in ("a", "b"):
+        for s in (0, 3):
+            cfg = json.loads((tmp_path / "many" / name / f"seed{s}" / "config.json").read_text())
+            assert cfg["train"]["seed"] == s and len(cfg["trained_with"]) == 4
+    assert "4 policies in one process" in out
+    # a finished run resumes only to more steps, and keeps what defines it
+    rc, _, err = cli("train", a, "-o", tmp_path / "one", "--resume", *common)
+    assert rc == 2 and "already trained its 2 steps" in err
+    rc, _, err = cli(
+        "train",
+        a,
+        "-o",
+        tmp_path / "one",
+        "--resume",
+        "--lr",
+        0.01,
+        "--steps",
+        4,
+        "--backbone",
+        "mlp",
+    )
+    assert rc == 2 and "--lr" in err
+    rc, _, err = cli(
+        "train",
+        a,
+        "-o",
+        tmp_path / "one",
+        "--resume",
+        "--steps",
+        4,
+        "--batch-size",
+        8,
+        "--backbone",
+        "mlp",
+    )
+    assert rc == 0, err
+    assert json.loads((tmp_path / "one" / "config.json").read_text())["train"]["steps"] == 4

@@ -9,10 +9,10 @@ from dataclasses import asdict, dataclass, field, fields
 class TrainConfig:
     """Everything that determines a training run (saved to ``config.json``)."""
 
-    steps: int = 12_000
+    steps: int = 6_000
     """Optimiser steps."""
-    batch_size: int = 64
-    """Samples per step (paper: 64)."""
+    batch_size: int = 256
+    """Samples per step (paper: 64; 256 doubles the CPU throughput of the small network)."""
     lr: float = 1e-3
     """Peak learning rate. The paper's 1e-4 is for its 86 M-parameter DiTX; this 0.3 M model
     in a 10-minute CPU budget fits far better at 1e-3 (measured: validation loss 0.017 vs
@@ -45,10 +45,11 @@ class TrainConfig:
     """Predict the joint targets relative to this observation (the current joint
     positions), so the network resolves millimetres rather than the whole workspace;
     empty or absent from the observations: absolute targets."""
-    backbone: str = "mlp"
-    """Velocity network: ``mlp`` (residual MLP over the flattened chunk, FiLM time
-    conditioning; ~10x the CPU throughput) or ``dit`` (compact DiT over action tokens,
-    as the paper's DiTX). See :mod:`egospeedup.policy.network`."""
+    backbone: str = "dit"
+    """Velocity network: ``dit`` (compact DiT over the action tokens, as the paper's DiTX)
+    or ``mlp`` (residual MLP over the flattened chunk; ~2x the CPU throughput, but far
+    less precise per sample: Block Nominal 10/50 against the DiT's 48/50 at the same
+    6000 x 256 samples). See :mod:`egospeedup.policy.network`."""
     mlp_width: int = 512
     """Width of the MLP backbone."""
     mlp_layers: int = 3
