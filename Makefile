@@ -31,7 +31,7 @@ format: install
 	$(BIN)/ruff format egospeedup tests bench
 	$(BIN)/ruff check --fix egospeedup tests bench
 
-DEMO_STEPS ?= 2000
+DEMO_STEPS ?= 3000
 DEMO_TRIALS ?= 20
 VIDEO ?= 0
 
