@@ -413,7 +413,7 @@ def train(
     Writes config.json, checkpoint.pt (EMA weights, normaliser), train_log.csv and
     loss.png to each run directory. Several seeds (--seed 0 --seed 1) or files train
     together in one process, each exactly as it would alone, into OUTPUT/seed<k>/ or
-    OUTPUT/<file stem>[/seed<k>]/. Ctrl-C saves the checkpoints; --resume continues them.
+    OUTPUT/<file stem>/ (and seed<k>/ below it). Ctrl-C saves the checkpoints; --resume continues them.
 
     Example: egospeedup train retimed.h5 -o runs/egospeedup --seed 0 --seed 1
     """

@@ -52,6 +52,19 @@ class _LineProgress:
         pass
 
 
+class _NoProgress:
+    """The progress API, showing nothing."""
+
+    def update(self, k: int = 1) -> None:
+        pass
+
+    def set_postfix_str(self, s: str) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
 class progress_bar:
     """A progress bar on stderr: tqdm on a terminal, a line every 10 % otherwise (so logs
     under nohup or CI show progress), nothing when ``enabled`` is false."""
@@ -60,8 +73,7 @@ class progress_bar:
         import sys
 
         if not enabled:
-            self.bar = _LineProgress(total, desc, unit, step=1000)
-            self.bar.update = lambda k=1: None
+            self.bar = _NoProgress()
         elif sys.stderr.isatty():
             from tqdm import tqdm
 

@@ -421,7 +421,12 @@ def check_run_for_task(
             f"egospeedup eval: warning: {run_dir} trained {trained} of {steps} steps",
             file=sys.stderr,
         )
-    return {"trained_steps": trained, "steps": steps, "data_sha256": config["data"].get("sha256")}
+    return {
+        "trained_steps": trained,
+        "steps": steps,
+        "data_sha256": config["data"].get("sha256"),
+        "horizon": int(model["horizon"]),
+    }
 
 
 def expand_method(path: Path) -> Method:
@@ -572,11 +577,10 @@ def evaluate_runs(
     run_info = {}
     for m in methods:
         for r in m.runs:
-            run_info[str(r)] = check_run_for_task(r, task, env_dims, allow_incomplete)
-            model = json.loads((r / "config.json").read_text())["model"]
-            if model["horizon"] < action_steps:
+            info = run_info[str(r)] = check_run_for_task(r, task, env_dims, allow_incomplete)
+            if info["horizon"] < action_steps:
                 raise UsageError(
-                    f"--action-steps {action_steps} exceeds the policy horizon {model['horizon']} of {r}"
+                    f"--action-steps {action_steps} exceeds the policy horizon {info['horizon']} of {r}"
                 )
     labels = [m.label for m in methods]
     if len(set(labels)) < len(labels):

@@ -215,7 +215,7 @@ def test_help_reads_and_light_imports(tmp_path, robot_file, human_file):
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert "HEAVY [] 0" in res.stdout
-    for args in ([], ["tempo"], ["retime"], ["segment"], ["collect"], ["eval"]):
+    for args in ([], ["tempo"], ["retime"], ["segment"], ["collect"], ["train"], ["eval"]):
         res = subprocess.run(
             [sys.executable, "-m", "egospeedup", *args, "--help"], capture_output=True, text=True
         )
