@@ -56,10 +56,11 @@ TASK ?= block
 STEPS ?= 6000
 TRIALS ?= 50
 SEEDS ?= --seed 0 --seed 1
+JOBS ?= 2
 RUNS ?= runs/$(TASK)
 
-# Nominal, Global 2x and EgoSpeedUp for one task: every method with 2 training seeds, all
-# six policies in one training process, then 50 held-out configurations x 2 training
+# Nominal, Global 2x and EgoSpeedUp for one task: every method with 2 training seeds, the
+# six policies in JOBS training processes side by side (one thread each), then 50 held-out configurations x 2 training
 # seeds = 100 paired trials per method.
 experiment: install
 	@mkdir -p $(RUNS)
@@ -69,7 +70,7 @@ experiment: install
 	$(BIN)/egospeedup retime data/$(TASK)/robot.h5 --factor 2 -o $(RUNS)/global2x.h5
 	$(BIN)/egospeedup retime data/$(TASK)/robot.h5 --tempo $(RUNS)/tempo.csv -o $(RUNS)/egospeedup.h5
 	rm -rf $(RUNS)/policies
-	$(BIN)/egospeedup train $(RUNS)/nominal.h5 $(RUNS)/global2x.h5 $(RUNS)/egospeedup.h5 -o $(RUNS)/policies --steps $(STEPS) $(SEEDS)
+	$(BIN)/egospeedup train $(RUNS)/nominal.h5 $(RUNS)/global2x.h5 $(RUNS)/egospeedup.h5 -o $(RUNS)/policies --steps $(STEPS) $(SEEDS) --jobs $(JOBS) --threads $(JOBS)
 	$(BIN)/egospeedup eval $(RUNS)/policies/nominal $(RUNS)/policies/global2x $(RUNS)/policies/egospeedup --task $(TASK) --trials $(TRIALS) --workers 2 -o $(RUNS)/eval --video $(VIDEO)
 	@echo "make experiment TASK=$(TASK): $$(( $$(date +%s) - $$(cat $(RUNS)/.t0) )) s"
 

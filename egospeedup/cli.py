@@ -150,6 +150,9 @@ def tempo(
     check_output_path(output, inputs)
     check_output_path(output.with_name(output.name + ".json"), inputs)
     if plot is not None:
+        from egospeedup.plots import figure_format
+
+        figure_format(plot)
         check_output_path(plot, [*inputs, output])
     config = TempoConfig(agg.value, scope.value, refs, seed, time_base.value, human_fps)
     result = estimate_tempo(robot, human, config, robot_phases)
@@ -190,35 +193,113 @@ def retime(
             show_default=False,
         ),
     ] = None,
+    labels: Annotated[
+        Path | None,
+        typer.Option(
+            "--labels",
+            help="Precise/casual labels from `egospeedup entropy` (the DemoSpeedup baseline).",
+            show_default=False,
+        ),
+    ] = None,
     horizon: Annotated[
         int, typer.Option("--horizon", "-H", min=1, help="Actions per chunk, H.")
     ] = 16,
+    precise_factor: Annotated[
+        int, typer.Option(min=1, help="DemoSpeedup's step through precise steps (--labels).")
+    ] = 2,
+    casual_factor: Annotated[
+        int, typer.Option(min=1, help="DemoSpeedup's step through casual runs (--labels).")
+    ] = 4,
     robot_phases: RobotPhases = None,
 ) -> None:
     """Build retimed action chunks for behaviour cloning.
 
     For each episode and step t with tempo v (that of the phase containing t), chunk
     j = a(t + (j+1)v - 1) for j = 0..H-1, linearly interpolated and clamped to the last
-    action (Eq. 2). Copies the input exactly and adds per episode action_chunks
-    (T, H, A), tempo (T,) and chunk_pad (T, H).
+    action (Eq. 2); with --labels, DemoSpeedup's walk over integer steps instead. Copies
+    the input exactly and adds per episode action_chunks (T, H, A), tempo (T,) and
+    chunk_pad (T, H).
 
     Example: egospeedup retime data/example/robot.h5 --tempo tempo.csv -o retimed.h5
     """
     from egospeedup.retime import retime_file
 
+    if labels is None and (precise_factor != 2 or casual_factor != 4):
+        raise UsageError("--precise-factor and --casual-factor apply only with --labels")
     s = retime_file(
         robot,
         output,
         tempo_path=tempo,
         factor=factor,
+        labels_path=labels,
         horizon=horizon,
         robot_phases_path=robot_phases,
+        precise_factor=precise_factor,
+        casual_factor=casual_factor,
         progress=True,
     )
     typer.echo(
         f"wrote {s.path}: {s.episodes} episodes, {s.steps} steps, method {s.method}, "
         f"H={s.horizon}, mean tempo {s.mean_tempo:.2f}, "
         f"{100 * s.padded_fraction:.1f}% of chunk entries padded past the episode end"
+    )
+    if s.warning:
+        typer.echo(s.warning, err=True)
+
+
+@app.command()
+def entropy(
+    proxy: Annotated[
+        Path,
+        typer.Argument(
+            help="Proxy run: Nominal trained with twice the final chunk (train --horizon 32).",
+            show_default=False,
+        ),
+    ],
+    robot: RobotFile,
+    output: Annotated[
+        Path,
+        typer.Option("-o", "--output", help="Labels CSV to write.", show_default=False),
+    ],
+    samples: Annotated[
+        int, typer.Option(min=1, help="Chunks sampled per step (original: 10).")
+    ] = 10,
+    seed: Annotated[int, typer.Option(min=0, help="Seed of the sampling noise.")] = 0,
+    rule: Annotated[
+        str,
+        typer.Option(
+            help="A cluster is precise if any member (the original code) or the mean of its "
+            "z-scored entropy is below 0: any or mean."
+        ),
+    ] = "any",
+    plot: Annotated[
+        Path | None,
+        typer.Option(
+            help="Also draw the entropy and labels of a few episodes.", show_default=False
+        ),
+    ] = None,
+) -> None:
+    """Label every step precise or casual from a proxy policy's action entropy (DemoSpeedup).
+
+    Feeds each demonstration's recorded observations to the proxy, samples chunks at
+    every step, pools the samples that cover each step, estimates their entropy with a
+    Gaussian KDE and clusters (time, entropy) per episode with HDBSCAN. Writes
+    demo,step,entropy,label for `retime --labels`.
+
+    Example: egospeedup entropy runs/proxy data/block/robot.h5 -o labels.csv
+    """
+    from egospeedup.demospeedup import entropy_file
+
+    if plot is not None:
+        from egospeedup.plots import figure_format
+
+        figure_format(plot)
+    s = entropy_file(
+        proxy, robot, output, samples=samples, seed=seed, rule=rule, plot_path=plot, progress=True
+    )
+    typer.echo(
+        f"wrote {s.path}: {s.episodes} episodes, {s.steps} steps, "
+        f"{100 * s.precise_fraction:.0f}% precise" + (f"; figure {s.plot}" if s.plot else "")
     )
 
 
@@ -378,7 +459,15 @@ def train(
     checkpoint_every: Annotated[
         int, typer.Option(min=1, help="Save a checkpoint every K steps.")
     ] = 1000,
-    threads: Annotated[int, typer.Option(min=1, help="torch CPU threads.")] = 2,
+    threads: Annotated[int, typer.Option(min=1, help="torch CPU threads (in all).")] = 2,
+    jobs: Annotated[
+        int,
+        typer.Option(
+            min=1,
+            help="Processes to split several policies over, side by side (each gets "
+            "threads/jobs threads; on a small CPU two 1-thread processes outrun one).",
+        ),
+    ] = 1,
     obs_steps: Annotated[
         int, typer.Option(min=1, help="Observation history length (paper: 2).")
     ] = 2,
@@ -403,6 +492,25 @@ def train(
             min=0.0, help="Training noise (rad) on the observed joints, targets kept (0: off)."
         ),
     ] = 0.0,
+    horizon: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            help="Chunk length H for plain robot files (a retimed file's chunks fix it); "
+            "DemoSpeedup's proxy uses 32.  [default: 16]",
+            show_default=False,
+        ),
+    ] = None,
+    speed_aug: Annotated[
+        str | None,
+        typer.Option(
+            "--speed-aug",
+            metavar="LO:HI",
+            help="SpeedAug-prior: each sample's chunk at a tempo v ~ U[LO, HI] drawn per "
+            "sample, no speed input (paper: 1:3; plain robot file).",
+            show_default=False,
+        ),
+    ] = None,
     resume: Annotated[
         bool, typer.Option("--resume", help="Continue the run(s) in OUTPUT from their checkpoints.")
     ] = False,
@@ -412,13 +520,16 @@ def train(
     Inputs: the last 2 low-dimensional observation steps; output: a chunk of H actions.
     Writes config.json, checkpoint.pt (EMA weights, normaliser), train_log.csv and
     loss.png to each run directory. Several seeds (--seed 0 --seed 1) or files train
-    together in one process, each exactly as it would alone, into OUTPUT/seed<k>/ or
-    OUTPUT/<file stem>/ (and seed<k>/ below it). Ctrl-C saves the checkpoints; --resume continues them.
+    together, each exactly as it would alone, into OUTPUT/seed<k>/ or OUTPUT/<file
+    stem>/ (and seed<k>/ below it): in one process, or split over --jobs processes.
+    Ctrl-C saves the checkpoints; --resume continues them.
 
     Example: egospeedup train retimed.h5 -o runs/egospeedup --seed 0 --seed 1
     """
-    from egospeedup.policy.config import TrainConfig
-    from egospeedup.policy.train import MemberSpec, train_group
+    from egospeedup.policy.config import TrainConfig, parse_tempo_range
+    from egospeedup.policy.train import MemberSpec, train_jobs
+
+    aug = parse_tempo_range(speed_aug, "--speed-aug") if speed_aug is not None else None
 
     seeds = list(dict.fromkeys(seed or [0]))
     stems = [d.stem for d in data]
@@ -443,9 +554,11 @@ def train(
                 consistency_fraction=consistency,
                 lr=lr,
                 lr_final=lr_final,
+                horizon=horizon,
+                speed_aug=aug,
             )
             specs.append(MemberSpec(d, run, cfg))
-    results = train_group(specs, resume=resume, progress=True)
+    results = train_jobs(specs, jobs, resume=resume, progress=True)
     if results[0].interrupted:
         typer.echo(
             f"interrupted at step {results[0].step}; checkpoints saved in {output} "
@@ -458,9 +571,11 @@ def train(
             f"wrote {r.run_dir}: {r.step} steps, {r.parameters:,} parameters, loss "
             f"{r.final_loss:.4f}, validation loss {val}"
         )
+    n_proc = min(jobs, len(results))
     typer.echo(
-        f"{len(results)} polic{'y' if len(results) == 1 else 'ies'} in one process: "
-        f"{results[0].samples_per_s * len(results):.0f} samples/s in all"
+        f"{len(results)} polic{'y' if len(results) == 1 else 'ies'} in {n_proc} "
+        f"process{'' if n_proc == 1 else 'es'}: "
+        f"{sum(r.samples_per_s for r in results):.0f} samples/s in all"
     )
 
 

@@ -33,6 +33,9 @@ class InputError(EgoSpeedupError):
         location = f"{self.path}: {where}" if where else self.path
         super().__init__(f"{location}: {message}")
 
+    def __reduce__(self):  # picklable across processes (train --jobs)
+        return (type(self), (self.path, self.where, self.message))
+
 
 class UsageError(EgoSpeedupError):
     """Options that are inconsistent with each other or with the inputs."""

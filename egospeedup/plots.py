@@ -7,7 +7,34 @@ from pathlib import Path
 import numpy as np
 
 from egospeedup.atomic import atomic_output
+from egospeedup.errors import UsageError
 from egospeedup.tempo import step_tempo
+
+FORMATS = ("png", "svg", "pdf")
+"""Figure formats, chosen by the output's extension."""
+
+
+def figure_format(path: str | Path) -> str:
+    """The format of a figure path from its extension; raises UsageError for others."""
+    ext = Path(path).suffix.lower().lstrip(".")
+    if ext not in FORMATS:
+        raise UsageError(
+            f"{path}: a figure must end in {', '.join('.' + f for f in FORMATS)}, "
+            f"not {Path(path).suffix or '(no extension)'}"
+        )
+    return ext
+
+
+def save_figure(fig, path: str | Path, dpi: int = 120) -> Path:
+    """Write ``fig`` atomically in the format of ``path``'s extension, and close it."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    fmt = figure_format(path)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, format=fmt, dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
+    return path
 
 
 def plot_tempo_profile(path: str | Path, result, episodes: int = 4) -> Path:
@@ -53,11 +80,7 @@ def plot_tempo_profile(path: str | Path, result, episodes: int = 4) -> Path:
         fontsize=10,
     )
     fig.tight_layout()
-    path = Path(path)
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_eval(out_dir: Path, labels: list[str], aggs: list[dict], task: str) -> None:
@@ -84,9 +107,7 @@ def plot_eval(out_dir: Path, labels: list[str], aggs: list[dict], task: str) -> 
     ax.set_ylim(-5, 105)
     ax.set_title(f"{task}: success vs time")
     fig.tight_layout()
-    with atomic_output(out_dir / "success_time.png") as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out_dir / "success_time.png", dpi=110)
 
     kinds = list(aggs[0]["failures"])
     fig, ax = plt.subplots(figsize=(1.6 + 1.1 * len(labels), 4))
@@ -101,6 +122,40 @@ def plot_eval(out_dir: Path, labels: list[str], aggs: list[dict], task: str) -> 
     ax.set_title(f"{task}: failures by phase")
     ax.legend()
     fig.tight_layout()
-    with atomic_output(out_dir / "failures.png") as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out_dir / "failures.png", dpi=110)
+
+
+def plot_entropy_labels(path: str | Path, labels: dict, episodes: int = 4) -> Path:
+    """DemoSpeedup's per-step entropy of the first ``episodes`` episodes, with the steps
+    labelled precise shaded (as the original's entropy figures)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(labels)[:episodes]
+    fig, axes = plt.subplots(len(names), 1, figsize=(7.5, 1.4 + 1.5 * len(names)), squeeze=False)
+    for ax, name in zip(axes[:, 0], names):
+        lab = labels[name]
+        t = np.arange(len(lab.entropy))
+        ax.fill_between(
+            t,
+            0,
+            1,
+            where=lab.precise,
+            transform=ax.get_xaxis_transform(),
+            color="tab:red",
+            alpha=0.15,
+            lw=0,
+            step="mid",
+            label="precise",
+        )
+        ax.plot(t, lab.entropy, color="black", lw=1.2, label="entropy")
+        ax.set_xlim(0, max(len(t) - 1, 1))
+        ax.set_ylabel("entropy")
+        ax.set_title(name, fontsize=9, loc="left")
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("demonstration step")
+    fig.suptitle("DemoSpeedup labels (shaded: precise, 2x; else casual, 4x)", fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)

@@ -8,6 +8,7 @@ formula in the project: training's nominal chunks (tempo 1) use it too.
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import math
 from dataclasses import dataclass
@@ -45,6 +46,51 @@ def retime_indices(tempo: ArrayLike, horizon: int) -> NDArray[np.float64]:
     t = np.arange(v.shape[0], dtype=np.float64)[:, None]
     j1 = np.arange(1, horizon + 1, dtype=np.float64)[None, :]
     return t + j1 * v[:, None] - 1.0
+
+
+def demospeedup_indices(
+    precise: ArrayLike, horizon: int, precise_step: int = 2, casual_step: int = 4
+) -> NDArray[np.float64]:
+    """Integer source indices of DemoSpeedup's target walk (Guo et al. 2025, ALOHA code).
+
+    For the window starting at step t, with labels read at ``t + i`` (precise past the
+    episode end): start at ``i = -1``, where the original reads a padded, precise label;
+    then, until H indices are taken: if ``label(t+i)`` is precise, ``i += precise_step``;
+    else if ``label(t+i) .. label(t+i+casual_step-1)`` are all casual, ``i += casual_step``;
+    else ``i`` jumps to the next precise step after ``t+i``; append ``t+i``. With every
+    label precise this is Eq. (2) at v = precise_step; fully casual windows take offsets
+    1, 5, 9, 13 (casual_step 4).
+
+    Args:
+        precise: (T,) bool, True where the step is labelled precise.
+        horizon: H >= 1.
+        precise_step, casual_step: the walk's steps (the original's 2 and 4), >= 1.
+
+    Returns:
+        (T, H) float64 indices (integers, not yet clamped; past ``T - 1`` means padding).
+    """
+    lab = np.asarray(precise, dtype=bool)
+    T = lab.shape[0]
+    # next_precise[k]: the first precise step >= k (T and beyond count as precise);
+    # casual_run[k]: how many casual steps start at k
+    next_precise = np.full(T + 1, T, dtype=np.int64)
+    casual_run = np.zeros(T + 1, dtype=np.int64)
+    for k in range(T - 1, -1, -1):
+        next_precise[k] = k if lab[k] else next_precise[k + 1]
+        casual_run[k] = 0 if lab[k] else casual_run[k + 1] + 1
+    out = np.empty((T, horizon), dtype=np.float64)
+    for t in range(T):
+        p, first = t - 1, True  # p = t + i
+        for j in range(horizon):
+            if first or p >= T or lab[p]:
+                p += precise_step
+            elif casual_run[p] >= casual_step:
+                p += casual_step
+            else:
+                p = int(next_precise[p + 1])
+            first = False
+            out[t, j] = p
+    return out
 
 
 def interpolate_actions(
@@ -99,6 +145,31 @@ def retime_chunks(
     return interpolate_actions(a, retime_indices(v, horizon))
 
 
+def padded_entries(length: int, tempo: ArrayLike, horizon: int) -> int:
+    """How many of an episode's T x H chunk entries of Eq. (2) run past its last action.
+
+    Entry (t, j) is valid iff ``t + (j+1) v[t] - 1 <= T - 1``, i.e. ``j + 1 <= (T - t) / v``,
+    so window t keeps ``min(H, floor((T - t) / v[t]))`` entries; computed in O(T), without
+    building the chunks (so an absurd horizon can be refused before any work).
+
+    Args:
+        length: T, the episode's steps.
+        tempo: (T,) tempo per window (or a scalar).
+        horizon: H.
+    """
+    v = np.broadcast_to(np.asarray(tempo, dtype=np.float64), (length,))
+    room = (length - np.arange(length)) / v
+    kept = np.minimum(horizon, np.floor(room + _PAD_EPS))
+    return int(length * horizon - kept.sum())
+
+
+MAX_PADDED = 0.9
+"""retime refuses a horizon/tempo for which more than this share of all chunk entries
+would be padding (the chunks would teach little but 'stay at the last action')."""
+WARN_PADDED = 0.5
+"""... and warns above this share."""
+
+
 # --------------------------------------------------------------------------------------
 # The streaming file writer
 # --------------------------------------------------------------------------------------
@@ -118,6 +189,17 @@ class RetimeSummary:
     padded_fraction: float
     """Fraction of chunk entries whose index ran past the episode's last action."""
 
+    @property
+    def warning(self) -> str | None:
+        """A line for stderr when more than :data:`WARN_PADDED` of the entries are padding."""
+        if self.padded_fraction <= WARN_PADDED:
+            return None
+        return (
+            f"warning: {100 * self.padded_fraction:.0f}% of the chunk entries of {self.path} "
+            f"are padding (H={self.horizon}, mean tempo {self.mean_tempo:.2f}); a smaller "
+            "--horizon or tempo keeps more of the demonstrations"
+        )
+
 
 def retime_file(
     robot_path: str | Path,
@@ -125,8 +207,11 @@ def retime_file(
     *,
     tempo_path: str | Path | None = None,
     factor: float | None = None,
+    labels_path: str | Path | None = None,
     horizon: int = DEFAULT_HORIZON,
     robot_phases_path: str | Path | None = None,
+    precise_factor: int = 2,
+    casual_factor: int = 4,
     progress: bool = False,
 ) -> RetimeSummary:
     """Retime every episode of a robot file and write the result to ``out_path``.
@@ -136,27 +221,74 @@ def retime_file(
     ``tempo`` (T,) and ``chunk_pad`` (T, H) bool. ``/data`` records the method, horizon,
     source and tempo table. Episodes are processed one at a time, so memory does not grow
     with the dataset. Retiming an already retimed file replaces its chunks (the space of
-    the old ones is not reclaimed; ``h5repack`` does that). Exactly one of ``tempo_path`` (EgoSpeedUp, per phase) or ``factor``
-    (Global F x) is given.
+    the old ones is not reclaimed; ``h5repack`` does that). Exactly one of ``tempo_path``
+    (EgoSpeedUp, per phase), ``factor`` (Global F x) or ``labels_path`` (DemoSpeedup's
+    precise/casual labels, :func:`demospeedup_indices` with ``precise_factor`` and
+    ``casual_factor``) is given. With a tempo table made from ``--robot-phases``, the
+    table's own start/end columns give the boundaries.
 
     Raises:
-        UsageError: bad option combination, horizon < 1, factor < 1, output = an input.
-        InputError: an invalid robot file or tempo table.
+        UsageError: bad option combination, horizon < 1, factor < 1, output = an input,
+            chunks that would be almost all padding (:data:`MAX_PADDED`).
+        InputError: an invalid robot file, tempo table or labels file.
     """
     from egospeedup.tempotable import load_sidecar, read_tempo_table
 
-    if (tempo_path is None) == (factor is None):
-        raise UsageError("give exactly one of --tempo TEMPO.csv or --factor F")
+    if sum(x is not None for x in (tempo_path, factor, labels_path)) != 1:
+        raise UsageError("give exactly one of --tempo TEMPO.csv, --factor F or --labels LABELS.csv")
     if horizon < 1:
         raise UsageError(f"--horizon must be >= 1, got {horizon}")
     if factor is not None and not (math.isfinite(factor) and factor >= 1.0):
         raise UsageError(f"--factor must be a finite number >= 1, got {factor}")
+    if labels_path is not None and not (precise_factor >= 1 and casual_factor >= 1):
+        raise UsageError("--precise-factor and --casual-factor must be integers >= 1")
     robot_path, out_path = Path(robot_path), Path(out_path)
-    check_output_path(out_path, [robot_path, tempo_path, robot_phases_path])
+    check_output_path(out_path, [robot_path, tempo_path, robot_phases_path, labels_path])
 
+    if tempo_path is not None and robot_phases_path is None:
+        robot_phases_path = _phases_from_tempo_table(tempo_path)
     robot_phases = read_phase_table(robot_phases_path) if robot_phases_path else None
     index = read_robot_index(robot_path, robot_phases, require_boundaries=tempo_path is not None)
     phase_tempo = read_tempo_table(tempo_path, index) if tempo_path is not None else None
+    labels = None
+    if labels_path is not None:
+        from egospeedup.demospeedup import read_labels
+
+        labels = read_labels(labels_path, {e.name: e.length for e in index.episodes})
+
+    def episode_indices(ep) -> tuple[NDArray, NDArray]:
+        """(T, H) source indices of the episode's chunks and (T,) tempo per window."""
+        if labels is not None:
+            idx = demospeedup_indices(labels[ep.name], horizon, precise_factor, casual_factor)
+            # the walk's mean step per window: its tempo (2 or 4 where the labels agree)
+            v = (idx[:, -1] - np.arange(ep.length) + 1.0) / horizon
+            return idx, v
+        if phase_tempo is not None:
+            v = step_tempo(ep.boundaries, phase_tempo[ep.name])
+        else:
+            v = np.full(ep.length, float(factor), dtype=np.float64)
+        return retime_indices(v, horizon), v
+
+    # refuse an absurd horizon/tempo before building anything (O(T) per episode)
+    low = float(min(precise_factor, casual_factor)) if labels is not None else None
+    total = sum(e.length for e in index.episodes) * horizon
+    pad_lower = 0
+    for ep in index.episodes:
+        if labels is not None:
+            v = low
+        elif phase_tempo is not None:
+            v = step_tempo(ep.boundaries, phase_tempo[ep.name])
+        else:
+            v = float(factor)
+        pad_lower += padded_entries(ep.length, v, horizon)
+    if total and pad_lower / total > MAX_PADDED:
+        lengths = sorted(e.length for e in index.episodes)
+        raise UsageError(
+            f"H={horizon} would make {100 * pad_lower / total:.0f}% of the chunk entries padding "
+            f"(more than {100 * MAX_PADDED:.0f}%): the episodes have {lengths[0]}-{lengths[-1]} "
+            f"steps (median {lengths[len(lengths) // 2]}), so H x tempo should stay well below "
+            "that; lower --horizon or the tempo"
+        )
 
     # Validation pass over the (small) action arrays: fail before any copying, and
     # fingerprint exactly the data that determines the chunks.
@@ -168,13 +300,16 @@ def retime_file(
             if ep.boundaries is not None:
                 digest.update(ep.boundaries.tobytes())
 
-    method = "egospeedup" if phase_tempo is not None else "global"
+    method = "egospeedup" if phase_tempo is not None else "demospeedup" if labels else "global"
     config = {
         "method": method,
         "horizon": horizon,
         "factor": factor,
         "tempo_table": str(tempo_path) if tempo_path else None,
         "robot_phases": str(robot_phases_path) if robot_phases_path else None,
+        "labels": str(labels_path) if labels_path else None,
+        "precise_factor": precise_factor if labels else None,
+        "casual_factor": casual_factor if labels else None,
     }
     inputs = {
         "robot": {
@@ -191,6 +326,8 @@ def retime_file(
             }
     if robot_phases is not None:
         inputs["robot_phases"] = file_record(robot_phases.path)
+    if labels_path is not None:
+        inputs["labels"] = file_record(labels_path)
     provenance = run_record("retime", config, inputs)
 
     from tqdm import tqdm
@@ -212,11 +349,8 @@ def retime_file(
                     if key in gout:
                         del gout[key]
                 actions = read_actions(fout, robot_path, name)
-                if phase_tempo is not None:
-                    v = step_tempo(ep.boundaries, phase_tempo[name])
-                else:
-                    v = np.full(ep.length, float(factor), dtype=np.float64)
-                chunks, pad = retime_chunks(actions, v, horizon)
+                idx, v = episode_indices(ep)
+                chunks, pad = interpolate_actions(actions, idx)
                 gout.create_dataset("action_chunks", data=chunks)
                 gout.create_dataset("tempo", data=v)
                 gout.create_dataset("chunk_pad", data=pad)
@@ -230,6 +364,7 @@ def retime_file(
             dout.attrs["retime_factor"] = float(factor) if factor is not None else float("nan")
             dout.attrs["retime_source"] = str(robot_path)
             dout.attrs["retime_tempo_table"] = str(tempo_path) if tempo_path else ""
+            dout.attrs["retime_labels"] = str(labels_path) if labels_path else ""
             dout.attrs["retime_provenance"] = to_json(provenance)
     return RetimeSummary(
         path=out_path,
@@ -240,3 +375,16 @@ def retime_file(
         mean_tempo=tempo_sum / max(total_steps, 1),
         padded_fraction=pad_sum / max(total_steps * horizon, 1),
     )
+
+
+def _phases_from_tempo_table(tempo_path: str | Path) -> Path | None:
+    """The tempo table itself when it carries ``start``/``end`` columns (as every table
+    from ``egospeedup tempo`` does): its boundaries are the ones its tempos were computed
+    from, so ``retime --tempo`` after ``tempo --robot-phases`` needs no second
+    ``--robot-phases``. None for a hand-written table without them."""
+    try:
+        with open(tempo_path, newline="", encoding="utf-8-sig") as fh:
+            header = [h.strip() for h in next(csv.reader(fh), [])]
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return None  # read_tempo_table reports the problem
+    return Path(tempo_path) if {"start", "end"} <= set(header) else None

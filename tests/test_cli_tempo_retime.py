@@ -187,9 +187,17 @@ def test_retime_with_robot_phases_csv(tmp_path, human_file, cli):
         phases,
     )
     assert rc == 0, err
-    with h5py.File(tmp_path / "o.h5") as f:
+    # the tempo table carries start/end: retime needs no second --robot-phases
+    rc, _, err = cli("retime", src, "--tempo", tmp_path / "t.csv", "-o", tmp_path / "o2.h5")
+    assert rc == 0, err
+    for out in ("o.h5", "o2.h5"):
+        with h5py.File(tmp_path / out) as f:
+            np.testing.assert_array_equal(
+                f["data/demo_0"].attrs["phase_boundaries"], idx.episodes[0].boundaries
+            )
+    with h5py.File(tmp_path / "o.h5") as a, h5py.File(tmp_path / "o2.h5") as b:
         np.testing.assert_array_equal(
-            f["data/demo_0"].attrs["phase_boundaries"], idx.episodes[0].boundaries
+            a["data/demo_1/action_chunks"][()], b["data/demo_1/action_chunks"][()]
         )
 
 

@@ -53,7 +53,14 @@ def test_collect_writes_the_contract(collected):
         g = d["demo_0"]
         T = g.attrs["num_samples"]
         assert g["actions"].shape == (T, 7) and g["states"].shape[0] == T
-        assert set(g["obs"]) == {"joint_pos", "gripper", "tcp_pos", "rope_keypoints", "grasp_rel"}
+        assert set(g["obs"]) == {
+            "joint_pos",
+            "gripper",
+            "tcp_pos",
+            "rope_keypoints",
+            "grasp_rel",
+            "far_rel",
+        }
         # robomimic's next_obs: obs shifted by one step
         for k in g["obs"]:
             np.testing.assert_array_equal(g["next_obs"][k][:-1], g["obs"][k][1:])
@@ -61,6 +68,9 @@ def test_collect_writes_the_contract(collected):
             g["obs/grasp_rel"][0] + g["obs/tcp_pos"][0],
             g["obs/rope_keypoints"][0][3:6],  # the joint 1.5 cm from the grasp point
             atol=0.02,
+        )
+        np.testing.assert_allclose(  # the far end is the last of the keypoints
+            g["obs/far_rel"][()] + g["obs/tcp_pos"][()], g["obs/rope_keypoints"][:, -3:], atol=1e-6
         )
         assert json.loads(g.attrs["config"])["turns"]
     human = read_phase_table(collected / "human.csv")

@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import csv
 import json
+from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
 import torch
 
-from egospeedup.errors import InputError
+from egospeedup.errors import InputError, UsageError
 from egospeedup.policy.config import TrainConfig
 from egospeedup.policy.dataset import load_chunk_data
 from egospeedup.policy.policy import Policy
@@ -264,6 +265,30 @@ def test_seeds_trained_together_equal_lone_runs(tmp_path, backbone):
     assert torch.load(tmp_path / "g1" / "checkpoint.pt", weights_only=True)["step"] == 9
 
 
+def test_jobs_split_the_group_into_processes_with_the_same_runs(tmp_path):
+    """train_jobs over 2 processes trains the same members as one group (or lone runs)."""
+    from dataclasses import replace
+
+    from egospeedup.policy.train import MemberSpec, train_jobs
+
+    data = toy_file(tmp_path / "toy.h5", episodes=4, T=20)
+    cfg = small_cfg(steps=4, checkpoint_every=2, log_every=2, mlp_width=32, mlp_layers=1)
+    train(data, tmp_path / "lone", replace(cfg, seed=1))
+    specs = [MemberSpec(data, tmp_path / f"j{s}", replace(cfg, seed=s)) for s in (0, 1, 2)]
+    results = train_jobs(specs, 2)
+    assert [r.run_dir for r in results] == [s.run_dir for s in specs]  # in the given order
+    lone = torch.load(tmp_path / "lone" / "checkpoint.pt", weights_only=True)
+    split = torch.load(tmp_path / "j1" / "checkpoint.pt", weights_only=True)
+    assert torch.equal(lone["generator"], split["generator"])
+    for k, v in lone["ema"].items():
+        torch.testing.assert_close(split["ema"][k], v, rtol=1e-4, atol=1e-5)
+    # seeds 0 and 2 shared one process, seed 1 had its own
+    with_ = json.loads((tmp_path / "j2" / "config.json").read_text())["trained_with"]
+    assert sorted(Path(p).name for p in with_) == ["j0", "j2"]
+    with pytest.raises(UsageError, match="already holds a run"):  # refused before spawning
+        train_jobs(specs, 2)
+
+
 def test_initial_weights_follow_the_seed_alone(tmp_path):
     """Step-0 weights of a member are those of a lone run with its seed."""
     from dataclasses import replace
@@ -323,7 +348,7 @@ def test_cli_trains_seeds_and_files_in_one_process(tmp_path, cli):
         for s in (0, 3):
             cfg = json.loads((tmp_path / "many" / name / f"seed{s}" / "config.json").read_text())
             assert cfg["train"]["seed"] == s and len(cfg["trained_with"]) == 4
-    assert "4 policies in one process" in out
+    assert "4 policies in 1 process" in out
     # a finished run resumes only to more steps, and keeps what defines it
     rc, _, err = cli("train", a, "-o", tmp_path / "one", "--resume", *common)
     assert rc == 2 and "already trained its 2 steps" in err

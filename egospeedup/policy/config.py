@@ -73,6 +73,15 @@ class TrainConfig:
     """Std (rad) of noise added to the observed joint positions during training, with the
     relative targets shifted by the same amount, so the policy learns to steer back to the
     demonstrated targets from perturbed states (noise injection as in DART); 0 = off."""
+    horizon: int | None = None
+    """Chunk length H of a plain robot file's nominal chunks (None: 16; a retimed file's
+    chunks fix it). DemoSpeedup's proxy is trained with twice the final chunk (32)."""
+    speed_aug: list[float] | None = None
+    """SpeedAug-prior (Nam & Hwang 2025): ``[lo, hi]``; each training sample's chunk is
+    Eq. (2) at a tempo drawn per sample, v ~ U[lo, hi], held within the chunk; no speed
+    input. None: off. The paper's comparison uses 1:3. The original code is not public:
+    a uniform draw per sample is the widest prior over the range (every window sees every
+    tempo over training), which the method's later RL stage would narrow."""
     flow_steps: int = 10
     """Euler steps of the sampler at inference (paper: 10)."""
     checkpoint_every: int = 1000
@@ -93,4 +102,30 @@ class TrainConfig:
         kw = {k: v for k, v in d.items() if k in known}
         if "betas" in kw:
             kw["betas"] = tuple(kw["betas"])
+        if kw.get("speed_aug") is not None:
+            kw["speed_aug"] = [float(x) for x in kw["speed_aug"]]
         return cls(**kw)
+
+
+def parse_tempo_range(text: str, option: str) -> list[float]:
+    """``"LO:HI"`` -> ``[lo, hi]`` with ``0 < lo < hi``, both finite (``--speed-aug 1:3``).
+
+    Raises:
+        UsageError: naming ``option`` and what was expected.
+    """
+    import math
+
+    from egospeedup.errors import UsageError
+
+    parts = text.split(":")
+    try:
+        lo, hi = (float(p) for p in parts) if len(parts) == 2 else (None, None)
+    except ValueError:
+        lo, hi = None, None
+    if lo is None or hi is None or not (math.isfinite(lo) and math.isfinite(hi)):
+        raise UsageError(f"{option} {text!r}: expected LO:HI, two numbers such as 1:3")
+    if not 0 < lo < hi:
+        raise UsageError(
+            f"{option} {text}: expected 0 < LO < HI (tempo factors; 1 = the recorded speed)"
+        )
+    return [lo, hi]

@@ -30,6 +30,8 @@ class ChunkData:
         chunks: (N, H, A) float32 action-chunk targets.
         valid: (N, H) bool, false where the chunk index ran past the episode's end.
         episode_of: (N,) int64 episode index of each step.
+        actions: (N, A) float32 recorded actions (SpeedAug builds chunks from them).
+        episode_last: (N,) int64 index (into the N steps) of each step's episode end.
         episodes: episode names, in natural order.
         obs_keys, obs_dims: the observation keys used and their sizes.
         retimed: whether the targets came from ``action_chunks``.
@@ -40,6 +42,8 @@ class ChunkData:
     chunks: np.ndarray
     valid: np.ndarray
     episode_of: np.ndarray
+    actions: np.ndarray
+    episode_last: np.ndarray
     episodes: list[str]
     obs_keys: list[str]
     obs_dims: list[int]
@@ -110,6 +114,7 @@ def load_chunk_data(
                 path, f"episode {names[0]!r}", "has no low-dimensional observations (T, D)"
             )
         obs_parts, chunk_parts, valid_parts, hist_parts, ep_parts = [], [], [], [], []
+        act_parts, last_parts = [], []
         dims: list[int] | None = None
         offset = 0
         for e, name in enumerate(names):
@@ -181,6 +186,8 @@ def load_chunk_data(
             valid_parts.append(~pad)
             hist_parts.append(hist)
             ep_parts.append(np.full(T, e, dtype=np.int64))
+            act_parts.append(actions.astype(np.float32))
+            last_parts.append(np.full(T, offset + T - 1, dtype=np.int64))
             offset += T
     if offset == 0:
         raise InputError(path, "", "the episodes hold no steps; nothing to train on")
@@ -190,8 +197,39 @@ def load_chunk_data(
         chunks=np.concatenate(chunk_parts),
         valid=np.concatenate(valid_parts),
         episode_of=np.concatenate(ep_parts),
+        actions=np.concatenate(act_parts),
+        episode_last=np.concatenate(last_parts),
         episodes=names,
         obs_keys=keys,
         obs_dims=dims or [],
         retimed=retimed,
     )
+
+
+def speed_chunks(actions, step, last, tempo, horizon: int):
+    """Eq. (2) on concatenated episodes, in torch: the chunk targets of SpeedAug's draws.
+
+    ``chunk[n, j] = a(step[n] + (j+1) v[n] - 1)``, linearly interpolated and clamped to
+    ``last[n]``, the last step of row n's episode: per episode exactly
+    :func:`egospeedup.retime.retime_chunks` (tested).
+
+    Args:
+        actions: (N, A) float tensor, all episodes' actions concatenated.
+        step, last: (B,) int64 tensors: each row's step and its episode's last step.
+        tempo: (B,) float tensor, v >= 1 (or any v > 0).
+        horizon: H.
+
+    Returns:
+        ``(chunks, pad)``: (B, H, A) and (B, H) bool (index past the episode end).
+    """
+    import torch
+
+    j1 = torch.arange(1, horizon + 1, dtype=torch.float64, device=actions.device)
+    s = step[:, None].double() + j1[None, :] * tempo[:, None].double() - 1.0
+    lastf = last[:, None].double()
+    pad = s > lastf + 1e-9
+    s = torch.minimum(s, lastf)
+    i0 = s.floor().long()
+    i1 = torch.minimum(i0 + 1, last[:, None])
+    f = (s - i0).to(actions.dtype)[..., None]
+    return actions[i0] * (1 - f) + actions[i1] * f, pad

@@ -158,22 +158,45 @@ class Policy:
             [np.asarray(obs[k], dtype=np.float32).reshape(-1) for k in self.obs_keys]
         )
 
-    @torch.inference_mode()
-    def predict(self, obs_history, flow_steps: int | None = None) -> np.ndarray:
-        """(S, D) array or list of S obs dicts -> (H, A) action chunk in original units."""
+    def _history_array(self, obs_history) -> np.ndarray:
         if (
             isinstance(obs_history, (list, tuple))
             and obs_history
             and isinstance(obs_history[0], dict)
         ):
-            arr = np.stack([self.flatten(o) for o in obs_history])
-        else:
-            arr = np.asarray(obs_history, dtype=np.float32)
+            return np.stack([self.flatten(o) for o in obs_history])
+        return np.asarray(obs_history, dtype=np.float32)
+
+    def predict(self, obs_history, flow_steps: int | None = None) -> np.ndarray:
+        """(S, D) array or list of S obs dicts -> (H, A) action chunk in original units."""
+        arr = self._history_array(obs_history)
         if arr.shape != (self.obs_steps, self.meta.obs_dim):
             raise ValueError(
                 f"obs_history has shape {arr.shape}; expected ({self.obs_steps}, {self.meta.obs_dim})"
             )
-        obs = self.obs_norm.encode(torch.from_numpy(arr).to(self.device), self.cfg.obs_clip)[None]
+        return self.sample_chunks(arr[None], 1, flow_steps)[0, 0]
+
+    @torch.inference_mode()
+    def sample_chunks(
+        self, histories: np.ndarray, n: int = 1, flow_steps: int | None = None
+    ) -> np.ndarray:
+        """``n`` sampled chunks for each of B observation histories, in one batch.
+
+        Args:
+            histories: (B, S, D) observation histories (unnormalised).
+            n: samples per history.
+
+        Returns:
+            (B, n, H, A) action chunks in original units.
+        """
+        arr = np.asarray(histories, dtype=np.float32)
+        if arr.ndim != 3 or arr.shape[1:] != (self.obs_steps, self.meta.obs_dim):
+            raise ValueError(
+                f"histories have shape {arr.shape}; expected (B, {self.obs_steps}, {self.meta.obs_dim})"
+            )
+        B = arr.shape[0]
+        obs = self.obs_norm.encode(torch.from_numpy(arr).to(self.device), self.cfg.obs_clip)
+        obs = obs.repeat_interleave(n, dim=0)
         x = sample(
             self.model,
             obs,
@@ -182,5 +205,6 @@ class Policy:
             flow_steps or self.flow_steps,
             self.generator,
         )
-        chunk = self.act_norm.decode(x[0]).cpu().numpy()
-        return chunk + chunk_base(arr[-1:], self.meta.relative, self.action_dim)
+        chunks = self.act_norm.decode(x).cpu().numpy().reshape(B, n, self.horizon, -1)
+        base = chunk_base(arr[:, -1], self.meta.relative, self.action_dim)
+        return chunks + base[:, None, None, :]

@@ -41,7 +41,7 @@ from egospeedup.policy.checkpoint import (
     save_checkpoint,
 )
 from egospeedup.policy.config import TrainConfig
-from egospeedup.policy.dataset import ChunkData, load_chunk_data
+from egospeedup.policy.dataset import ChunkData, load_chunk_data, speed_chunks
 from egospeedup.policy.flow import consistency_count, draw_noise, flow_loss, masked_mse
 from egospeedup.policy.network import count_parameters, ensemble_linear, mlp_forward
 from egospeedup.policy.normalizer import MinMax
@@ -103,11 +103,21 @@ class _Tensors:
         device: torch.device,
         rel: dict | None,
         obs_clip: float = 0.0,
+        speed_aug: tuple[float, float] | None = None,
     ) -> None:
         self.obs = obs_n.encode(torch.from_numpy(data.obs).to(device), obs_clip)
         self.rel, self.obs_scale, self.act_scale = rel, obs_n.scale, act_n.scale
         self.hist = torch.from_numpy(data.history[idx]).to(device)
-        targets = data.chunks[idx] - chunk_base(data.obs[idx], rel, data.action_dim)[:, None, :]
+        base = chunk_base(data.obs[idx], rel, data.action_dim)[:, None, :]
+        self.speed_aug = speed_aug
+        if speed_aug is not None:  # chunks are built per batch (see batch())
+            self.act_n, self.horizon = act_n, data.horizon
+            self.actions = torch.from_numpy(data.actions).to(device)
+            self.step = torch.from_numpy(idx.astype(np.int64)).to(device)
+            self.last = torch.from_numpy(data.episode_last[idx]).to(device)
+            self.base = torch.from_numpy(base).to(device)
+            return
+        targets = data.chunks[idx] - base
         self.chunks = act_n.encode(torch.from_numpy(targets).to(device))
         self.valid = torch.from_numpy(data.valid[idx]).to(device)
 
@@ -120,7 +130,11 @@ class _Tensors:
         """(chunks, obs history, mask) of ``rows``; with ``noise`` > 0 the observed joint
         positions are perturbed by eps ~ N(0, noise^2) (the same at every history step) and
         the relative targets by -eps, i.e. the demonstrated absolute targets are kept."""
-        x1, obs = self.chunks[rows], self.obs[self.hist[rows]]
+        obs = self.obs[self.hist[rows]]
+        if self.speed_aug is not None:
+            x1, valid = self._speed_batch(rows, generator)
+        else:
+            x1, valid = self.chunks[rows], self.valid[rows]
         if noise > 0 and self.rel is not None:
             o, d = self.rel["offset"], self.rel["dims"]
             eps = noise * torch.randn((len(rows), d), generator=generator, device=x1.device)
@@ -128,7 +142,19 @@ class _Tensors:
             obs[:, :, o : o + d] += (2.0 * eps / self.obs_scale[o : o + d])[:, None, :]
             x1 = x1.clone()
             x1[:, :, :d] -= (2.0 * eps / self.act_scale[:d])[:, None, :]
-        return x1, obs, self.valid[rows]
+        return x1, obs, valid
+
+    def _speed_batch(
+        self, rows: torch.Tensor, generator: torch.Generator | None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """SpeedAug-prior targets: v ~ U[lo, hi] drawn per sample, held within its chunk,
+        chunk = Eq. (2) at v (linear interpolation); the policy gets no speed input."""
+        lo, hi = self.speed_aug
+        u = torch.rand(len(rows), generator=generator, device=rows.device, dtype=torch.float64)
+        chunks, pad = speed_chunks(
+            self.actions, self.step[rows], self.last[rows], lo + (hi - lo) * u, self.horizon
+        )
+        return self.act_n.encode(chunks - self.base[rows]), ~pad
 
 
 class _Member:
@@ -164,7 +190,28 @@ class _Member:
             data.chunks[train_idx]
             - chunk_base(data.obs[train_idx], rel, data.action_dim)[:, None, :]
         )
-        self.act_n = MinMax.fit(torch.from_numpy(targets[data.valid[train_idx]]))
+        valid = data.valid[train_idx]
+        if cfg.speed_aug is not None:  # the range of targets over the tempo range
+            if data.retimed:
+                raise UsageError(
+                    f"--speed-aug builds its own chunks from the actions; give the plain robot "
+                    f"file, not the retimed {spec.data_path}"
+                )
+            parts, masks = [], []
+            for v in cfg.speed_aug:
+                c, pad = speed_chunks(
+                    torch.from_numpy(data.actions),
+                    torch.from_numpy(train_idx.astype(np.int64)),
+                    torch.from_numpy(data.episode_last[train_idx]),
+                    torch.full((len(train_idx),), float(v), dtype=torch.float64),
+                    data.horizon,
+                )
+                parts.append(
+                    c.numpy() - chunk_base(data.obs[train_idx], rel, data.action_dim)[:, None, :]
+                )
+                masks.append(~pad.numpy())
+            targets, valid = np.concatenate(parts), np.concatenate(masks)
+        self.act_n = MinMax.fit(torch.from_numpy(targets[valid]))
         self.model = build_model(self.meta, cfg).to(device)
         self.torch_rng = torch.get_rng_state()
         self.step = 0
@@ -192,9 +239,10 @@ class _Member:
         o, a = self.obs_n.to(self.device), self.act_n.to(self.device)
         rel = self.meta.relative
         clip = self.cfg.obs_clip
-        self.tr = _Tensors(self.data, self.train_idx, o, a, self.device, rel, clip)
+        aug = tuple(self.cfg.speed_aug) if self.cfg.speed_aug is not None else None
+        self.tr = _Tensors(self.data, self.train_idx, o, a, self.device, rel, clip, aug)
         self.va = (
-            _Tensors(self.data, self.val_idx, o, a, self.device, rel, clip)
+            _Tensors(self.data, self.val_idx, o, a, self.device, rel, clip, aug)
             if len(self.val_idx)
             else None
         )
@@ -297,6 +345,52 @@ def train(
     return train_group([spec], resume=resume, progress=progress, stop_after=stop_after)[0]
 
 
+def train_jobs(
+    specs: list[MemberSpec],
+    jobs: int,
+    *,
+    resume: bool = False,
+    progress: bool = False,
+) -> list[TrainResult]:
+    """Train the policies of ``specs`` split over ``jobs`` processes side by side.
+
+    Each process trains its share as one :func:`train_group` ensemble with
+    ``max(1, threads // jobs)`` torch threads; the members are the same runs as in one
+    group (each is what a lone run with its seed is), so only the wall time changes. On a
+    small CPU, 1-thread processes side by side outrun one process with several threads
+    (measured: ``bench/bench_train.py``). Results come back in the order of ``specs``.
+    """
+    specs = [replace(s, data_path=Path(s.data_path), run_dir=Path(s.run_dir)) for s in specs]
+    jobs = max(1, min(jobs, len(specs)))
+    if jobs == 1:
+        return train_group(specs, resume=resume, progress=progress)
+    _check_specs(specs, resume)  # refuse before any process starts
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    threads = max(1, specs[0].cfg.threads // jobs)
+    parts = [
+        [replace(s, cfg=replace(s.cfg, threads=threads)) for s in specs[j::jobs]]
+        for j in range(jobs)
+    ]
+    with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
+        futures = [
+            pool.submit(_train_part, part, resume, progress and j == 0)
+            for j, part in enumerate(parts)
+        ]
+        try:
+            done = [f.result() for f in futures]
+        except KeyboardInterrupt:  # the workers got the signal too: let them save
+            done = [f.result() for f in futures]
+    by_dir = {r.run_dir: r for part in done for r in part}
+    return [by_dir[s.run_dir] for s in specs]
+
+
+def _train_part(specs: list[MemberSpec], resume: bool, progress: bool) -> list[TrainResult]:
+    """One process of :func:`train_jobs`."""
+    return train_group(specs, resume=resume, progress=progress)
+
+
 def train_group(
     specs: list[MemberSpec],
     *,
@@ -332,7 +426,7 @@ def train_group(
         key = s.data_path.resolve()
         if key not in cache:
             cache[key] = (
-                load_chunk_data(s.data_path, cfg.obs_keys or None, cfg.obs_steps),
+                load_chunk_data(s.data_path, cfg.obs_keys or None, cfg.obs_steps, cfg.horizon),
                 sha256_file(s.data_path),  # each file is read once for its hash
             )
         data, digest = cache[key]
@@ -564,10 +658,11 @@ def _validate(call, ema_params: dict, va: _Tensors | None, cfg: TrainConfig) -> 
     """Flow-matching loss of one member's EMA weights on its validation split (fixed noise)."""
     if va is None:
         return None
-    g = torch.Generator(device=va.chunks.device).manual_seed(cfg.seed + 1)
+    dev = va.hist.device
+    g = torch.Generator(device=dev).manual_seed(cfg.seed + 1)
     n = min(len(va), 2048)
-    rows = torch.arange(n, device=va.chunks.device)
-    x1, obs, mask = va.batch(rows)
+    rows = torch.arange(n, device=dev)
+    x1, obs, mask = va.batch(rows, 0.0, g)  # SpeedAug draws its tempos from g too
     x0 = torch.randn(x1.shape, generator=g, device=x1.device)
     t = torch.rand(n, generator=g, device=x1.device)
     tt = t[:, None, None]

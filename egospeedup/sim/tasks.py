@@ -363,9 +363,14 @@ class RopeTask:
         return {"rope_keypoints": kp.ravel().copy()}
 
     def relative_obs(self, data: mujoco.MjData, tcp: NDArray) -> dict[str, NDArray]:
-        """The grasp point (middle of segment ``GRASP_SEGMENT``) minus the TCP position (m)."""
+        """The two task points relative to the TCP (m), as Block's ``block_rel``/``tray_rel``:
+        ``grasp_rel`` the grasp point (middle of segment ``GRASP_SEGMENT``) and ``far_rel``
+        the rope's far end (the point the straightening pulls away from)."""
         kp = self.keypoints(data)
-        return {"grasp_rel": 0.5 * (kp[GRASP_SEGMENT] + kp[GRASP_SEGMENT + 1]) - tcp}
+        return {
+            "grasp_rel": 0.5 * (kp[GRASP_SEGMENT] + kp[GRASP_SEGMENT + 1]) - tcp,
+            "far_rel": kp[-1] - tcp,
+        }
 
     def motion_key(self) -> str:
         return "rope_keypoints"
