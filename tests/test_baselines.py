@@ -126,7 +126,7 @@ def test_retime_labels_file_contract(tmp_path, cli):
         (n, t, "precise" if t % 10 < 5 else "casual") for n, T in lengths.items() for t in range(T)
     ]
     labels = _labels_csv(tmp_path / "l.csv", rows)
-    rc, out, err = cli("retime", src, "--labels", labels, "-o", tmp_path / "o.h5", "-H", 8)
+    rc, _, err = cli("retime", src, "--labels", labels, "-o", tmp_path / "o.h5", "-H", 8)
     assert rc == 0, err
     with h5py.File(tmp_path / "o.h5") as f:
         assert f["data"].attrs["retime_method"] == "demospeedup"
@@ -182,7 +182,7 @@ def test_speed_aug_trains_on_tempos_in_its_range(tmp_path, cli):
     # the same generator state redraws the same tempos: rebuild the targets from them
     g2 = torch.Generator().manual_seed(0)
     v = 1.0 + 2.0 * torch.rand(len(rows), generator=g2, dtype=torch.float64)
-    assert 1.0 <= float(v.min()) and float(v.max()) <= 3.0
+    assert float(v.min()) >= 1.0 and float(v.max()) <= 3.0
     c, pad = speed_chunks(m.tr.actions, m.tr.step, m.tr.last, v, data.horizon)
     torch.testing.assert_close(x1, m.act_n.encode(c - m.tr.base))
     assert torch.equal(valid, ~pad)
