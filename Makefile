@@ -8,7 +8,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= out/demo
 
-.PHONY: install test test-slow lint format demo experiment example bench sweep data example-data clean
+.PHONY: install test test-slow lint format demo experiment paper example bench sweep data example-data clean
 
 install: $(STAMP)
 
@@ -97,3 +97,11 @@ example-data: install
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache *.egg-info
+
+PAPER ?= runs/paper
+PAPER_STEPS ?= 6000
+
+# The paper's Table I and II on both tasks: every method x 2 training seeds, 50 held-out
+# configurations each. Resumable: run it again and it skips every finished step.
+paper: install
+	$(PY) -m egospeedup.paper --out $(PAPER) --steps $(PAPER_STEPS) --trials $(TRIALS) --jobs $(JOBS)

@@ -760,6 +760,45 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
 
 
+@app.command()
+def report(
+    evals: Annotated[
+        list[Path],
+        typer.Argument(
+            help="Evaluation folders (or eval.json files) from `egospeedup eval`, one per task.",
+            show_default=False,
+        ),
+    ],
+    output: Annotated[
+        Path,
+        typer.Option(
+            "-o", "--output", help="Folder to write the tables and figures to.", show_default=False
+        ),
+    ],
+    nominal: Annotated[
+        str, typer.Option(help="Label of the reference method (speedup 1).")
+    ] = "nominal",
+    ours: Annotated[
+        str, typer.Option(help="Label of the method the significance marks test.")
+    ] = "egospeedup",
+) -> None:
+    """Build the paper's tables and figures from finished evaluations, re-running nothing.
+
+    Writes table1.md (Table I: success, mean/median successful time and speedup per task,
+    pooled Total), table2.md (Table II: the EgoSpeedUp ablations as differences),
+    failures.png (failures by phase per method) and tempo.png (each method's tempo over
+    normalised demonstration progress, from the data its runs were trained on).
+
+    Example: egospeedup report runs/paper/block/eval runs/paper/rope/eval -o runs/paper
+    """
+    from egospeedup.eval.report import write_report
+
+    for p in write_report(evals, output, nominal=nominal, ours=ours):
+        typer.echo(f"wrote {p}")
+    table = (output / "table1.md").read_text(encoding="utf-8")
+    typer.echo(table)
+
+
 def _fail(prog: str, message: str) -> None:
     print(f"{prog}: error: {' '.join(message.split())}", file=sys.stderr)
 

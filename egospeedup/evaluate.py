@@ -12,7 +12,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import statistics
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -22,8 +21,12 @@ import numpy as np
 from egospeedup.atomic import atomic_output
 from egospeedup.episodes import open_robot_file, read_actions, read_robot_index
 from egospeedup.errors import InputError, UsageError
+from egospeedup.eval.report import eval_table
+from egospeedup.eval.stats import ClosedLoopTrial, aggregate, paired_t_test, summarize
 from egospeedup.provenance import file_record, run_record, to_json
 from egospeedup.retime import interpolate_actions
+
+__all__ = ["ClosedLoopTrial", "aggregate", "evaluate_runs", "paired_t_test", "replay_file"]
 
 SETTLE_S = 2.0
 """Seconds simulated after the last action, holding it, before the outcome is read."""
@@ -116,23 +119,6 @@ def replay_episode(
     )
 
 
-def summarize(records: list, failure_kinds: tuple[str, ...]) -> dict:
-    """Success rate, mean/median successful time and failure counts."""
-    times = [r.time for r in records if r.success and r.time is not None]
-    fails = {k: 0 for k in failure_kinds}
-    for r in records:
-        if not r.success:
-            fails[r.failure or "unknown"] = fails.get(r.failure or "unknown", 0) + 1
-    return {
-        "trials": len(records),
-        "successes": sum(r.success for r in records),
-        "success_rate": sum(r.success for r in records) / max(len(records), 1),
-        "mean_time": statistics.fmean(times) if times else None,
-        "median_time": statistics.median(times) if times else None,
-        "failures": fails,
-    }
-
-
 def replay_file(
     path: str | Path,
     task: str,
@@ -200,30 +186,6 @@ CONFIRM_S = 0.5
 """A success must hold this long (simulated seconds) to count; its time is when it began."""
 
 
-@dataclass
-class ClosedLoopTrial:
-    """One closed-loop trial of one method on one evaluation configuration.
-
-    ``run`` is the method's index, ``member`` the index of its training seed (run
-    directory), ``seed`` the sampling seed; trials of different methods with the same
-    (config, member, seed) are paired. ``timed_out``: the trial reached the time limit
-    (it still counts as a failure of the phase it was in).
-    """
-
-    run: int
-    config: int
-    seed: int
-    success: bool
-    time: float | None
-    failure: str | None
-    steps: int
-    inference_s: float
-    physics_s: float
-    video: str | None = None
-    member: int = 0
-    timed_out: bool = False
-
-
 @dataclass(frozen=True)
 class TrialSpec:
     """What one trial runs: method ``run``, its run directory ``member``, configuration
@@ -243,35 +205,6 @@ class Method:
 
     label: str
     runs: tuple[Path, ...]
-
-
-def paired_t_test(a: list[float], b: list[float]) -> dict:
-    """Two-sided paired t-test of ``a - b`` (the paper's significance test).
-
-    Returns ``{"n", "mean_diff", "t", "p"}``; ``t`` and ``p`` are None with fewer than 2
-    pairs, and p = 1 when every difference is zero.
-    """
-    d = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
-    n = int(d.size)
-    if n < 2:
-        return {"n": n, "mean_diff": float(d.mean()) if n else None, "t": None, "p": None}
-    sd = float(d.std(ddof=1))
-    if sd == 0.0:
-        return {
-            "n": n,
-            "mean_diff": float(d.mean()),
-            "t": 0.0 if d.mean() == 0 else float("inf"),
-            "p": 1.0 if d.mean() == 0 else 0.0,
-        }
-    from scipy.stats import t as student_t
-
-    t = float(d.mean() / (sd / np.sqrt(n)))
-    return {
-        "n": n,
-        "mean_diff": float(d.mean()),
-        "t": t,
-        "p": float(2.0 * student_t.sf(abs(t), n - 1)),
-    }
 
 
 _WORKER: dict = {}
@@ -451,65 +384,6 @@ def run_label(run_dir: Path) -> str:
     return run_dir.name or str(run_dir)
 
 
-def aggregate(
-    trials: list[ClosedLoopTrial], n_runs: int, failure_kinds: tuple[str, ...]
-) -> list[dict]:
-    """Per method: success, mean/median successful time, speedup and paired tests vs
-    method 0. Trials pair by (configuration, training-seed index, sampling seed)."""
-    by_run = [[t for t in trials if t.run == r] for r in range(n_runs)]
-    key = lambda t: (t.config, t.member, t.seed)
-    ref = {key(t): t for t in by_run[0]}
-    out = []
-    for r, ts in enumerate(by_run):
-        agg = summarize(ts, failure_kinds)
-        agg["timeouts"] = sum(t.timed_out for t in ts)
-        ref_mean = out[0]["mean_time"] if out else agg["mean_time"]
-        agg["speedup"] = (ref_mean / agg["mean_time"]) if ref_mean and agg["mean_time"] else None
-        if r > 0:
-            pairs = [(t, ref[key(t)]) for t in ts if key(t) in ref]
-            agg["t_test_success"] = paired_t_test(
-                [float(a.success) for a, _ in pairs], [float(b.success) for _, b in pairs]
-            )
-            both = [(a, b) for a, b in pairs if a.success and b.success]
-            agg["t_test_time"] = paired_t_test([a.time for a, _ in both], [b.time for _, b in both])
-        inf = sum(t.inference_s for t in ts)
-        phys = sum(t.physics_s for t in ts)
-        agg["inference_fraction"] = inf / max(inf + phys, 1e-12)
-        out.append(agg)
-    return out
-
-
-def format_report(labels: list[str], aggs: list[dict], task: str, alpha: float = 0.05) -> str:
-    """The Table-I style markdown table; * marks p < alpha against the first run."""
-    from egospeedup.display import format_table
-
-    def fmt(x: float | None, spec: str = ".2f") -> str:
-        return "-" if x is None else format(x, spec)
-
-    def star(a: dict, key: str) -> str:
-        p = (a.get(key) or {}).get("p")
-        return "*" if p is not None and p < alpha else ""
-
-    kinds = list(aggs[0]["failures"])
-    rows = []
-    for name, a in zip(labels, aggs):
-        rows.append(
-            [
-                name,
-                f"{a['successes']}/{a['trials']} ({100 * a['success_rate']:.0f}%){star(a, 't_test_success')}",
-                fmt(a["mean_time"]) + star(a, "t_test_time"),
-                fmt(a["median_time"]),
-                "-" if a["speedup"] is None else f"{a['speedup']:.2f}x",
-                *[str(a["failures"].get(k, 0)) for k in kinds],
-            ]
-        )
-    return format_table(
-        ["run", "succ.", "mean (s)", "med. (s)", "speedup", *kinds],
-        rows,
-        f"{task}: closed-loop evaluation (* p < {alpha} vs {labels[0]}, paired t-test)",
-    )
-
-
 def evaluate_runs(
     run_dirs: list[str | Path],
     task: str,
@@ -634,7 +508,7 @@ def evaluate_runs(
         raise
     results = [replace(t, video=f"videos/{t.video}") if t.video is not None else t for t in results]
     aggs = aggregate(results, len(methods), env.task.failure_kinds)
-    table = format_report(labels, aggs, task)
+    table = eval_table(labels, aggs, task)
     report = {
         "provenance": run_record(
             "eval",
@@ -678,7 +552,7 @@ def evaluate_runs(
         with atomic_output(out / "eval.json") as tmp:
             tmp.write_text(to_json(report) + "\n", encoding="utf-8")
         with atomic_output(out / "table.md") as tmp:
-            tmp.write_text(_markdown(labels, aggs, task), encoding="utf-8")
+            tmp.write_text(eval_table(labels, aggs, task, markdown=True), encoding="utf-8")
         from egospeedup.plots import plot_eval
 
         plot_eval(out, labels, aggs, task)
@@ -706,30 +580,3 @@ def _install_videos(staging: Path, target: Path) -> None:
     os.replace(staging, target)
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
-
-
-def _markdown(labels: list[str], aggs: list[dict], task: str) -> str:
-    kinds = list(aggs[0]["failures"])
-    lines = [
-        f"# {task}: closed-loop evaluation",
-        "",
-        "| run | succ. | mean (s) | med. (s) | speedup | " + " | ".join(kinds) + " |",
-        "| --- | --- | --- | --- | --- | " + " | ".join("---" for _ in kinds) + " |",
-    ]
-
-    def f(x: float | None) -> str:
-        return "-" if x is None else f"{x:.2f}"
-
-    def star(a: dict, key: str) -> str:
-        p = (a.get(key) or {}).get("p")
-        return "\\*" if p is not None and p < 0.05 else ""
-
-    for name, a in zip(labels, aggs):
-        speed = "-" if a["speedup"] is None else f"{a['speedup']:.2f}x"
-        fails = " | ".join(str(a["failures"].get(k, 0)) for k in kinds)
-        lines.append(
-            f"| {name} | {a['successes']}/{a['trials']} ({100 * a['success_rate']:.0f}%){star(a, 't_test_success')} | "
-            f"{f(a['mean_time'])}{star(a, 't_test_time')} | {f(a['median_time'])} | {speed} | {fails} |"
-        )
-    lines += ["", f"\\* p < 0.05 against {labels[0]} (two-sided paired t-test over paired trials)."]
-    return "\n".join(lines) + "\n"

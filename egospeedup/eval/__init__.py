@@ -1,0 +1,1 @@
+"""Closed-loop evaluation: trial statistics (:mod:`.stats`) and report rendering (:mod:`.report`)."""

@@ -1,0 +1,506 @@
+"""Report rendering: one table renderer (text and markdown), the evaluation table, and
+the paper's Table I (methods x tasks) and Table II (design ablations) from eval.json files.
+
+Everything here reads finished evaluations (``eval.json``) and recomputes from the trial
+records; nothing re-runs a trial, so ``egospeedup report`` rebuilds the tables at no cost.
+Significance marks: two-sided paired t-tests (:func:`egospeedup.eval.stats.paired_t_test`)
+over trials paired by (configuration, training-seed index, sampling seed).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from egospeedup.errors import InputError, UsageError
+from egospeedup.eval.stats import paired_t_test
+
+ALPHA = 0.05
+"""Significance level of the marks in every table."""
+
+
+# ----------------------------------------------------------------------------- rendering
+def render(
+    header: Sequence[str],
+    rows: Sequence[Sequence[object]],
+    *,
+    title: str = "",
+    notes: Sequence[str] = (),
+    markdown: bool = False,
+) -> str:
+    """A table as aligned text (terminal) or as a markdown pipe table (files).
+
+    Cells may carry ``**bold**`` and ``*`` marks; in text they print as they are.
+    """
+    if not markdown:
+        from egospeedup.display import format_table
+
+        body = format_table(header, rows, title)
+        return body + "".join(f"\n{n}" for n in notes)
+    esc = lambda c: str(c).replace("|", "\\|")
+    lines = [f"# {title}", ""] if title else []
+    lines.append("| " + " | ".join(esc(h) for h in header) + " |")
+    lines.append("| " + " | ".join("---" for _ in header) + " |")
+    lines += ["| " + " | ".join(esc(c) for c in r) + " |" for r in rows]
+    if notes:
+        lines += ["", *notes]
+    return "\n".join(lines) + "\n"
+
+
+def _f(x: float | None, spec: str = ".2f") -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def _p(test: dict | None) -> float | None:
+    return (test or {}).get("p")
+
+
+def _mark(test: dict | None, alpha: float, md: bool) -> str:
+    p = _p(test)
+    return ("\\*" if md else "*") if p is not None and p < alpha else ""
+
+
+def eval_table(
+    labels: list[str], aggs: list[dict], task: str, *, alpha: float = ALPHA, markdown: bool = False
+) -> str:
+    """The evaluation table of ``egospeedup eval``: success, mean/median successful time,
+    speedup and failures by phase per method; * marks p < alpha against the first."""
+    kinds = list(aggs[0]["failures"])
+    rows = []
+    for name, a in zip(labels, aggs):
+        rows.append(
+            [
+                name,
+                f"{a['successes']}/{a['trials']} ({100 * a['success_rate']:.0f}%)"
+                + _mark(a.get("t_test_success"), alpha, markdown),
+                _f(a["mean_time"]) + _mark(a.get("t_test_time"), alpha, markdown),
+                _f(a["median_time"]),
+                "-" if a["speedup"] is None else f"{a['speedup']:.2f}x",
+                *[str(a["failures"].get(k, 0)) for k in kinds],
+            ]
+        )
+    note = f"* p < {alpha} against {labels[0]} (two-sided paired t-test over paired trials)."
+    return render(
+        ["run", "succ.", "mean (s)", "med. (s)", "speedup", *kinds],
+        rows,
+        title=f"{task}: closed-loop evaluation",
+        notes=[note.replace("*", "\\*", 1) if markdown else note],
+        markdown=markdown,
+    )
+
+
+# ----------------------------------------------------------------------------- eval.json
+@dataclass(frozen=True)
+class Evaluation:
+    """A finished evaluation read back from its ``eval.json``."""
+
+    path: Path
+    task: str
+    labels: list[str]
+    trials: list[dict]
+    failure_kinds: list[str]
+
+    def of(self, label: str) -> list[dict]:
+        return [t for t in self.trials if t["run"] == label]
+
+
+def load_evaluation(path: str | Path) -> Evaluation:
+    """Read an ``eval.json`` (or the folder holding one).
+
+    Raises:
+        InputError: no such file, not JSON, or missing the keys eval writes.
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / "eval.json"
+    if not path.is_file():
+        raise InputError(path, "", "no such file; expected an eval.json from `egospeedup eval`")
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+        task = d["provenance"]["config"]["task"]
+        labels = [r["label"] for r in d["runs"]]
+        kinds = list(d["runs"][0]["failures"])
+        trials = d["trials"]
+        for t in trials:
+            for k in ("run", "config", "member", "seed", "success", "time", "failure"):
+                t[k]
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(path, "", f"not a JSON file ({exc})") from None
+    except (KeyError, IndexError, TypeError) as exc:
+        raise InputError(
+            path, "", f"not an eval.json from `egospeedup eval` (missing {exc})"
+        ) from None
+    if d.get("replay"):
+        raise InputError(path, "", "is an open-loop replay report; expected a closed-loop eval")
+    return Evaluation(path, task, labels, trials, kinds)
+
+
+def _key(t: dict) -> tuple:
+    return (t["config"], t["member"], t["seed"])
+
+
+def _stats(trials: list[dict]) -> dict:
+    times = sorted(t["time"] for t in trials if t["success"])
+    n, k = len(trials), sum(bool(t["success"]) for t in trials)
+    mid = len(times) // 2
+    med = (
+        None if not times else (times[mid] if len(times) % 2 else (times[mid - 1] + times[mid]) / 2)
+    )
+    return {
+        "trials": n,
+        "successes": k,
+        "mean": sum(times) / len(times) if times else None,
+        "median": med,
+    }
+
+
+def paired_tests(a: list[dict], b: list[dict]) -> tuple[dict, dict]:
+    """(success test, time test) of trials ``a`` against ``b``: success over all pairs,
+    time over the pairs where both succeeded."""
+    ref = {_key(t): t for t in b}
+    pairs = [(t, ref[_key(t)]) for t in a if _key(t) in ref]
+    succ = paired_t_test(
+        [float(x["success"]) for x, _ in pairs], [float(y["success"]) for _, y in pairs]
+    )
+    both = [(x, y) for x, y in pairs if x["success"] and y["success"]]
+    return succ, paired_t_test([x["time"] for x, _ in both], [y["time"] for _, y in both])
+
+
+def _by_task(evals: list[Evaluation]) -> dict[str, Evaluation]:
+    """One evaluation per task; several of one task (e.g. one per method) are merged, as
+    trials are reproducible per (configuration, training seed, sampling seed)."""
+    out: dict[str, Evaluation] = {}
+    for e in evals:
+        if e.task not in out:
+            out[e.task] = e
+            continue
+        have = out[e.task]
+        twice = [m for m in e.labels if m in have.labels]
+        if twice:
+            raise UsageError(
+                f"{e.path} and {have.path} both evaluate {twice[0]!r} on {e.task}; give each "
+                "method once per task"
+            )
+        out[e.task] = Evaluation(
+            have.path, e.task, have.labels + e.labels, have.trials + e.trials, have.failure_kinds
+        )
+    return out
+
+
+def _methods(evals: dict[str, Evaluation]) -> list[str]:
+    """Methods in the order of the first evaluation, then any others."""
+    seen: list[str] = []
+    for e in evals.values():
+        seen += [m for m in e.labels if m not in seen]
+    return seen
+
+
+# ----------------------------------------------------------------------------- Table I
+def table1(
+    evals: list[Evaluation],
+    *,
+    nominal: str = "nominal",
+    ours: str = "egospeedup",
+    alpha: float = ALPHA,
+    markdown: bool = True,
+) -> str:
+    """The paper's Table I: per task Succ. (k/n, %), Mean and Med. successful time (s),
+    Speedup against Nominal; Total: success pooled over the tasks and Speedup =
+    (mean over tasks of Nominal's mean successful time) / (mean over tasks of the method's).
+
+    **Bold**: the best success per task and in total. ``*``: ``ours`` is significantly
+    better than that method (two-sided paired t-test, p < alpha): on success (Succ.
+    cells) or on time over the trials both succeeded (Speedup cells).
+    """
+    by = _by_task(evals)
+    tasks = list(by)
+    methods = _methods(by)
+    stats = {(m, k): _stats(by[k].of(m)) for m in methods for k in tasks}
+    star = "\\*" if markdown else "*"
+
+    def rate(s: dict) -> float:
+        return s["successes"] / s["trials"] if s["trials"] else -1.0
+
+    best = {k: max(rate(stats[m, k]) for m in methods) for k in tasks}
+    complete = {m: all(stats[m, k]["trials"] for k in tasks) for m in methods}
+    pooled = {  # a Total only for methods evaluated on every task
+        m: (
+            (
+                sum(stats[m, k]["successes"] for k in tasks),
+                sum(stats[m, k]["trials"] for k in tasks),
+            )
+            if complete[m]
+            else (0, 0)
+        )
+        for m in methods
+    }
+    best_total = max((s / n if n else -1.0) for s, n in pooled.values())
+
+    def better(m: str, ts: list[str]) -> tuple[bool, bool]:
+        if m == ours:
+            return False, False
+        a = [t for k in ts for t in _task_tag(by[k].of(ours), k)]
+        b = [t for k in ts for t in _task_tag(by[k].of(m), k)]
+        if not a or not b:
+            return False, False
+        succ, time = paired_tests(a, b)
+        s_ok = _p(succ) is not None and _p(succ) < alpha and succ["mean_diff"] > 0
+        t_ok = _p(time) is not None and _p(time) < alpha and time["mean_diff"] < 0
+        return s_ok, t_ok
+
+    nom_means = [stats[nominal, k]["mean"] for k in tasks] if nominal in methods else []
+    rows = []
+    for m in methods:
+        row = [f"**{m}**" if m == ours and markdown else m]
+        for k in tasks:
+            s = stats[m, k]
+            if not s["trials"]:
+                row += ["-"] * 4
+                continue
+            succ = f"{s['successes']}/{s['trials']} ({100 * rate(s):.0f}%)"
+            if markdown and rate(s) == best[k]:
+                succ = f"**{succ}**"
+            s_ok, t_ok = better(m, [k])
+            nm = stats[nominal, k]["mean"] if nominal in methods else None
+            sp = f"{nm / s['mean']:.2f}x" if nm and s["mean"] else "-"
+            row += [
+                succ + (star if s_ok else ""),
+                _f(s["mean"]),
+                _f(s["median"]),
+                sp + (star if t_ok else ""),
+            ]
+        k_s, k_n = pooled[m]
+        tot = f"{k_s}/{k_n} ({100 * k_s / k_n:.1f}%)" if k_n else "-"
+        if markdown and k_n and k_s / k_n == best_total:
+            tot = f"**{tot}**"
+        means = [stats[m, k]["mean"] for k in tasks]
+        if nom_means and None not in nom_means and None not in means:
+            sp = f"{(sum(nom_means) / len(tasks)) / (sum(means) / len(tasks)):.2f}x"
+        else:
+            sp = "-"
+        s_ok, t_ok = better(m, tasks) if complete[m] else (False, False)
+        row += [tot + (star if s_ok else ""), sp + (star if t_ok else "")]
+        rows.append(row)
+    header = ["Method"]
+    for k in tasks:
+        header += [f"{k} Succ.", f"{k} Mean (s)", f"{k} Med. (s)", f"{k} Speedup"]
+    header += ["Total Succ.", "Total Speedup"]
+    n_desc = ", ".join(f"{k}: {by[k].path}" for k in tasks)
+    notes = [
+        f"Bold: the highest success per task and overall. {star}: {ours} significantly better "
+        f"than that method (two-sided paired t-test, p < {alpha}; Succ. on success, Speedup on "
+        "the time of the trials both succeeded). Total Speedup = mean over tasks of "
+        f"{nominal}'s mean successful time / the method's.",
+        f"From {n_desc}.",
+    ]
+    return render(header, rows, title="Table I: main results", notes=notes, markdown=markdown)
+
+
+def _task_tag(trials: list[dict], task: str) -> list[dict]:
+    """Trials with the task in their pairing key (pooled tests pair within a task)."""
+    return [{**t, "config": (task, t["config"])} for t in trials]
+
+
+# ----------------------------------------------------------------------------- Table II
+def table2(
+    evals: list[Evaluation],
+    ablations: Sequence[tuple[str, str]],
+    *,
+    ours: str = "egospeedup",
+    markdown: bool = True,
+) -> str:
+    """The paper's Table II: ``ours``' pooled success and time (mean over tasks of its mean
+    successful time) in the first row, then each ablation ``(label, description)`` as the
+    difference from it (pp, seconds)."""
+    by = _by_task(evals)
+    tasks = list(by)
+
+    def pooled(m: str) -> tuple[float | None, float | None]:
+        ss = [_stats(by[k].of(m)) for k in tasks]
+        n = sum(s["trials"] for s in ss)
+        if not all(s["trials"] for s in ss):  # pooled only over every task
+            return None, None
+        means = [s["mean"] for s in ss]
+        time = sum(means) / len(means) if None not in means else None
+        return 100 * sum(s["successes"] for s in ss) / n, time
+
+    s0, t0 = pooled(ours)
+    if s0 is None:
+        raise UsageError(f"no trials of {ours!r} in the evaluations; Table II needs it")
+    rows = [[f"**{ours}**" if markdown else ours, f"{s0:.1f}%", _f(t0)]]
+    for label, desc in ablations:
+        s, t = pooled(label)
+        if s is None:
+            rows.append([desc, "not evaluated", "-"])
+            continue
+        dt = f"{t - t0:+.2f}" if t is not None and t0 is not None else "-"
+        rows.append([desc, f"{s - s0:+.1f} pp", dt])
+    return render(
+        ["Method", "Succ.", "Time (s)"],
+        rows,
+        title="Table II: design analysis",
+        notes=[
+            f"First row absolute (success pooled over {', '.join(tasks)}; time = mean over "
+            "tasks of the mean successful time); other rows: change from it."
+        ],
+        markdown=markdown,
+    )
+
+
+# ----------------------------------------------------------------------------- figures
+def plot_failures_by_method(path: str | Path, evals: list[Evaluation]) -> Path:
+    """Failures by phase per method, one panel per task (the paper's Fig. 4)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from egospeedup.plots import save_figure
+
+    by = _by_task(evals)
+    fig, axes = plt.subplots(1, len(by), figsize=(5.5 * len(by), 4.2), squeeze=False)
+    for ax, (task, e) in zip(axes[0], by.items()):
+        methods = e.labels
+        bottom = np.zeros(len(methods))
+        n = max(len(e.of(m)) for m in methods)
+        for kind in e.failure_kinds:
+            vals = np.array([sum(t["failure"] == kind for t in e.of(m)) for m in methods], float)
+            ax.bar(methods, vals, bottom=bottom, label=kind.replace("_", " "))
+            bottom += vals
+        for i, tot in enumerate(bottom):
+            ax.text(i, tot + 0.01 * n, f"{int(tot)}", ha="center", va="bottom", fontsize=8)
+        ax.set_ylim(0, n * 1.05)
+        ax.set_ylabel(f"failed trials (of {n})")
+        ax.set_title(f"{task}: failures by phase")
+        ax.tick_params(axis="x", rotation=30)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    fig.tight_layout()
+    return save_figure(fig, path, dpi=110)
+
+
+def plot_tempo_progress(
+    path: str | Path, files: dict[str, dict[str, Path]], bins: int = 50
+) -> Path:
+    """Each method's tempo over normalised demonstration progress, one panel per task (the
+    paper's tempo comparison): the per-step ``tempo`` of its retimed file, averaged over
+    episodes on ``bins`` progress bins. ``files``: task -> {method: retimed file}; a method
+    whose entry is a ``(lo, hi)`` tuple (SpeedAug's per-sample draw) is drawn as a band."""
+    import h5py
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from egospeedup.plots import save_figure
+
+    fig, axes = plt.subplots(1, len(files), figsize=(5.5 * len(files), 3.8), squeeze=False)
+    centers = (np.arange(bins) + 0.5) / bins
+    for ax, (task, methods) in zip(axes[0], files.items()):
+        for m, src in methods.items():
+            if isinstance(src, tuple):
+                ax.axhspan(
+                    src[0], src[1], alpha=0.12, color="grey", label=f"{m} (U[{src[0]}, {src[1]}])"
+                )
+                continue
+            acc, cnt = np.zeros(bins), np.zeros(bins)
+            with h5py.File(src, "r") as f:
+                for g in f["data"].values():
+                    if "tempo" not in g:
+                        continue
+                    v = g["tempo"][()]
+                    b = np.minimum(
+                        (np.arange(len(v)) / max(len(v), 1) * bins).astype(int), bins - 1
+                    )
+                    np.add.at(acc, b, v)
+                    np.add.at(cnt, b, 1)
+            if cnt.any():
+                ax.plot(centers, acc / np.maximum(cnt, 1), lw=1.6, label=m)
+        ax.axhline(1.0, color="black", lw=0.7, ls="--")
+        ax.set_xlabel("normalised demonstration progress")
+        ax.set_ylabel("tempo v (mean over episodes)")
+        ax.set_title(f"{task}: target tempo per method")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+    fig.tight_layout()
+    return save_figure(fig, path, dpi=110)
+
+
+# ----------------------------------------------------------------------------- the report
+ABLATIONS = (
+    ("ego_global", "EgoSpeedUp w/ Global Tempo"),
+    ("ego_m5", "EgoSpeedUp w/ M=5"),
+    ("ego_m10", "EgoSpeedUp w/ M=10"),
+    ("ego_median", "EgoSpeedUp w/ Median Aggregation"),
+)
+"""Table II's rows: the method label (its run folder's name in ``make paper``) and the
+paper's description."""
+
+
+def tempo_sources(e: Evaluation) -> dict[str, Path | tuple[float, float]]:
+    """Each method's training data, found through its runs' config.json: a retimed file
+    (its ``tempo``), or SpeedAug's range; methods trained on a plain file are left out
+    (tempo 1, the dashed line)."""
+    import h5py
+
+    d = json.loads(e.path.read_text(encoding="utf-8"))
+    out: dict[str, Path | tuple[float, float]] = {}
+    for label, rec in d["provenance"].get("inputs", {}).items():
+        runs = rec.get("runs") or []
+        if not runs:
+            continue
+        cfg_path = Path(runs[0]["run_dir"]) / "config.json"
+        try:
+            cfg = json.loads(cfg_path.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError):
+            continue
+        aug = cfg.get("train", {}).get("speed_aug")
+        if aug:
+            out[label] = (float(aug[0]), float(aug[1]))
+            continue
+        data = Path(cfg.get("data", {}).get("path", ""))
+        try:
+            with h5py.File(data, "r") as f:
+                if "retime_method" in f["data"].attrs:
+                    out[label] = data
+        except (OSError, KeyError):
+            continue
+    return out
+
+
+def write_report(
+    eval_paths: Sequence[str | Path],
+    out_dir: str | Path,
+    *,
+    nominal: str = "nominal",
+    ours: str = "egospeedup",
+    alpha: float = ALPHA,
+) -> list[Path]:
+    """table1.md, table2.md, tempo.png and failures.png in ``out_dir`` from eval.json files
+    (one per task). Returns the paths written."""
+    from egospeedup.atomic import atomic_output
+
+    evals = [load_evaluation(p) for p in eval_paths]
+    by = _by_task(evals)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    t1 = table1(evals, nominal=nominal, ours=ours, alpha=alpha)
+    with atomic_output(out / "table1.md") as tmp:
+        tmp.write_text(t1, encoding="utf-8")
+    written.append(out / "table1.md")
+    if all(ours in e.labels for e in by.values()):  # Table II pools over every task
+        t2 = table2(evals, ABLATIONS, ours=ours)
+        with atomic_output(out / "table2.md") as tmp:
+            tmp.write_text(t2, encoding="utf-8")
+        written.append(out / "table2.md")
+    written.append(plot_failures_by_method(out / "failures.png", evals))
+    sources: dict[str, dict] = {k: {} for k in by}
+    for e in evals:
+        sources[e.task].update(tempo_sources(e))
+    if any(sources.values()):
+        written.append(plot_tempo_progress(out / "tempo.png", sources))
+    return written

@@ -1,0 +1,111 @@
+"""Statistics of closed-loop trials: records, success and time summaries, paired tests.
+
+Pure functions over trial records (no simulation, torch or mujoco), shared by ``eval``
+and ``report``. Trials of two methods pair by (configuration, training-seed index,
+sampling seed): the same held-out configuration, the same seed index, the same noise.
+"""
+
+from __future__ import annotations
+
+import statistics
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class ClosedLoopTrial:
+    """One closed-loop trial of one method on one evaluation configuration.
+
+    ``run`` is the method's index, ``member`` the index of its training seed (run
+    directory), ``seed`` the sampling seed; trials of different methods with the same
+    (config, member, seed) are paired. ``timed_out``: the trial reached the time limit
+    (it still counts as a failure of the phase it was in).
+    """
+
+    run: int
+    config: int
+    seed: int
+    success: bool
+    time: float | None
+    failure: str | None
+    steps: int
+    inference_s: float
+    physics_s: float
+    video: str | None = None
+    member: int = 0
+    timed_out: bool = False
+
+
+def summarize(records: list, failure_kinds: tuple[str, ...]) -> dict:
+    """Success rate, mean/median successful time and failure counts."""
+    times = [r.time for r in records if r.success and r.time is not None]
+    fails = {k: 0 for k in failure_kinds}
+    for r in records:
+        if not r.success:
+            fails[r.failure or "unknown"] = fails.get(r.failure or "unknown", 0) + 1
+    return {
+        "trials": len(records),
+        "successes": sum(r.success for r in records),
+        "success_rate": sum(r.success for r in records) / max(len(records), 1),
+        "mean_time": statistics.fmean(times) if times else None,
+        "median_time": statistics.median(times) if times else None,
+        "failures": fails,
+    }
+
+
+def paired_t_test(a: list[float], b: list[float]) -> dict:
+    """Two-sided paired t-test of ``a - b`` (the paper's significance test).
+
+    Returns ``{"n", "mean_diff", "t", "p"}``; ``t`` and ``p`` are None with fewer than 2
+    pairs, and p = 1 when every difference is zero.
+    """
+    d = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
+    n = int(d.size)
+    if n < 2:
+        return {"n": n, "mean_diff": float(d.mean()) if n else None, "t": None, "p": None}
+    sd = float(d.std(ddof=1))
+    if sd == 0.0:
+        return {
+            "n": n,
+            "mean_diff": float(d.mean()),
+            "t": 0.0 if d.mean() == 0 else float("inf"),
+            "p": 1.0 if d.mean() == 0 else 0.0,
+        }
+    from scipy.stats import t as student_t
+
+    t = float(d.mean() / (sd / np.sqrt(n)))
+    return {
+        "n": n,
+        "mean_diff": float(d.mean()),
+        "t": t,
+        "p": float(2.0 * student_t.sf(abs(t), n - 1)),
+    }
+
+
+def aggregate(
+    trials: list[ClosedLoopTrial], n_runs: int, failure_kinds: tuple[str, ...]
+) -> list[dict]:
+    """Per method: success, mean/median successful time, speedup and paired tests vs
+    method 0. Trials pair by (configuration, training-seed index, sampling seed)."""
+    by_run = [[t for t in trials if t.run == r] for r in range(n_runs)]
+    key = lambda t: (t.config, t.member, t.seed)
+    ref = {key(t): t for t in by_run[0]}
+    out = []
+    for r, ts in enumerate(by_run):
+        agg = summarize(ts, failure_kinds)
+        agg["timeouts"] = sum(t.timed_out for t in ts)
+        ref_mean = out[0]["mean_time"] if out else agg["mean_time"]
+        agg["speedup"] = (ref_mean / agg["mean_time"]) if ref_mean and agg["mean_time"] else None
+        if r > 0:
+            pairs = [(t, ref[key(t)]) for t in ts if key(t) in ref]
+            agg["t_test_success"] = paired_t_test(
+                [float(a.success) for a, _ in pairs], [float(b.success) for _, b in pairs]
+            )
+            both = [(a, b) for a, b in pairs if a.success and b.success]
+            agg["t_test_time"] = paired_t_test([a.time for a, _ in both], [b.time for _, b in both])
+        inf = sum(t.inference_s for t in ts)
+        phys = sum(t.physics_s for t in ts)
+        agg["inference_fraction"] = inf / max(inf + phys, 1e-12)
+        out.append(agg)
+    return out

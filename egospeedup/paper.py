@@ -1,0 +1,280 @@
+"""`make paper`: every method of the paper's Table I and II on both tasks, resumably.
+
+The comparison is a list of steps, each an ordinary ``egospeedup`` command with the
+files it writes. A step whose outputs are complete is skipped, so running the driver
+again after an interruption (or over several sittings) redoes nothing that finished and
+prints what is left. Per task, under ``OUT/<task>/``:
+
+- tempo tables: the default (phase-wise, mean, all references) and the three ablations
+  (``--scope global``, ``--refs 5``, ``--refs 10``, ``--agg median``);
+- retimed files: nominal (1x), Global 2x and 4x, EgoSpeedUp and its ablations, and
+  DemoSpeedup (labels from a Nominal proxy with twice the chunk, ``train --horizon 32``,
+  then ``entropy`` and ``retime --labels``);
+- policies: every method with the same budget and training seeds, SpeedAug-prior from
+  the nominal file with ``--speed-aug 1:3``;
+- one evaluation per method (trials are reproducible per (configuration, seed), so the
+  per-method evaluations pair exactly as one joint evaluation would);
+- finally ``egospeedup report`` over both tasks into ``OUT/``: table1.md, table2.md,
+  failures.png, tempo.png.
+
+Run: ``python -m egospeedup.paper --out runs/paper`` (``make paper``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from egospeedup.sim.constants import TASK_NAMES
+
+TEMPOS = {  # tempo table -> extra options of `egospeedup tempo`
+    "tempo": [],
+    "tempo_global": ["--scope", "global"],
+    "tempo_m5": ["--refs", "5"],
+    "tempo_m10": ["--refs", "10"],
+    "tempo_median": ["--agg", "median"],
+}
+RETIMED = {  # method -> retime options (a method's label is its run folder's name)
+    "nominal": ["--factor", "1"],
+    "global2x": ["--factor", "2"],
+    "global4x": ["--factor", "4"],
+    "egospeedup": ["--tempo", "tempo.csv"],
+    "ego_global": ["--tempo", "tempo_global.csv"],
+    "ego_m5": ["--tempo", "tempo_m5.csv"],
+    "ego_m10": ["--tempo", "tempo_m10.csv"],
+    "ego_median": ["--tempo", "tempo_median.csv"],
+    "demospeedup": ["--labels", "labels.csv"],
+}
+TABLE1 = ("nominal", "global2x", "global4x", "demospeedup", "speedaug", "egospeedup")
+"""Table I's methods in the paper's order (AutoSpeed is not in this tool yet)."""
+PROXY_HORIZON = 32
+"""DemoSpeedup's proxy chunk: twice the final H = 16 (the original's 'geometric consistency')."""
+
+
+@dataclass
+class Step:
+    name: str
+    argv: list[str]
+    outputs: list[Path]
+    done: bool = False
+    note: str = ""
+
+
+@dataclass
+class Plan:
+    steps: list[Step] = field(default_factory=list)
+
+    def add(self, name: str, argv: list[str], outputs: list[Path], done: bool) -> None:
+        self.steps.append(Step(name, argv, outputs, done))
+
+
+def _trained(run: Path, steps: int, seeds: list[int]) -> tuple[bool, bool]:
+    """(complete, started) of a method's seed runs (run/seed<k>/, or run/ for one seed)."""
+    dirs = [run / f"seed{s}" for s in seeds] if len(seeds) > 1 else [run]
+    cks = [d / "checkpoint.pt" for d in dirs]
+    if not any(c.is_file() for c in cks):
+        return False, False
+    try:
+        import torch
+
+        got = [
+            int(torch.load(c, map_location="cpu", weights_only=True)["step"]) if c.is_file() else 0
+            for c in cks
+        ]
+    except Exception:
+        return False, True
+    return all(g >= steps for g in got), True
+
+
+def _evaluated(path: Path, label: str, trials: int) -> bool:
+    try:
+        d = json.loads((path / "eval.json").read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return False
+    return any(r["label"] == label and r["trials"] >= trials for r in d.get("runs", []))
+
+
+def build_plan(
+    out: Path,
+    tasks: list[str],
+    *,
+    data: Path,
+    steps: int,
+    seeds: list[int],
+    trials: int,
+    workers: int,
+    jobs: int,
+) -> Plan:
+    """Every step of the comparison, each marked done where its outputs are complete."""
+    exe = [sys.executable, "-m", "egospeedup"]
+    plan = Plan()
+    seed_opts = [x for s in seeds for x in ("--seed", str(s))]
+    for task in tasks:
+        d = out / task
+        robot, human = data / task / "robot.h5", data / task / "human.csv"
+        for name, opts in TEMPOS.items():
+            p = d / f"{name}.csv"
+            plan.add(
+                f"{task}: {name}",
+                [*exe, "tempo", str(robot), str(human), "-o", str(p), *opts],
+                [p],
+                p.is_file(),
+            )
+        proxy = d / "proxy"
+        ok, started = _trained(proxy, steps, [0])
+        plan.add(
+            f"{task}: DemoSpeedup proxy (H={PROXY_HORIZON})",
+            [
+                *exe,
+                "train",
+                str(robot),
+                "-o",
+                str(proxy),
+                "--steps",
+                str(steps),
+                "--horizon",
+                str(PROXY_HORIZON),
+                "--seed",
+                "0",
+            ]
+            + (["--resume"] if started and not ok else []),
+            [proxy / "checkpoint.pt"],
+            ok,
+        )
+        labels = d / "labels.csv"
+        plan.add(
+            f"{task}: DemoSpeedup labels",
+            [
+                *exe,
+                "entropy",
+                str(proxy),
+                str(robot),
+                "-o",
+                str(labels),
+                "--seed",
+                "0",
+                "--plot",
+                str(d / "labels.png"),
+            ],
+            [labels],
+            labels.is_file(),
+        )
+        for m, opts in RETIMED.items():
+            f = d / f"{m}.h5"
+            opts = [str(d / o) if o.endswith(".csv") else o for o in opts]
+            plan.add(
+                f"{task}: retime {m}",
+                [*exe, "retime", str(robot), *opts, "-o", str(f)],
+                [f],
+                f.is_file(),
+            )
+        pol = d / "policies"
+        fresh, partial = [], []
+        for m in RETIMED:
+            ok, started = _trained(pol / m, steps, seeds)
+            if not ok:
+                (partial if started else fresh).append(m)
+        common = ["--steps", str(steps), *seed_opts, "--jobs", str(jobs), "--threads", str(jobs)]
+        for group, resume in ((fresh, False), (partial, True)):
+            if group:
+                plan.add(
+                    f"{task}: train {', '.join(group)}",
+                    [*exe, "train", *[str(d / f"{m}.h5") for m in group], "-o", str(pol), *common]
+                    + (["--resume"] if resume else []),
+                    [pol / m for m in group],
+                    False,
+                )
+        if not fresh and not partial:
+            plan.add(f"{task}: train the retimed methods", [], [pol], True)
+        ok, started = _trained(pol / "speedaug", steps, seeds)
+        plan.add(
+            f"{task}: train speedaug",
+            [*exe, "train", str(robot), "-o", str(pol / "speedaug"), "--speed-aug", "1:3", *common]
+            + (["--resume"] if started and not ok else []),
+            [pol / "speedaug"],
+            ok,
+        )
+        for m in [*RETIMED, "speedaug"]:
+            e = d / "eval" / m
+            plan.add(
+                f"{task}: eval {m}",
+                [
+                    *exe,
+                    "eval",
+                    str(pol / m),
+                    "--task",
+                    task,
+                    "--trials",
+                    str(trials),
+                    "--workers",
+                    str(workers),
+                    "-o",
+                    str(e),
+                ],
+                [e / "eval.json"],
+                _evaluated(e, m, trials * len(seeds)),
+            )
+    evals = [str(out / t / "eval" / m) for t in tasks for m in [*RETIMED, "speedaug"]]
+    plan.add("report", [*exe, "report", *evals, "-o", str(out)], [out / "table1.md"], False)
+    return plan
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m egospeedup.paper", description=__doc__.split("\n")[0]
+    )
+    ap.add_argument("--out", type=Path, default=Path("runs/paper"))
+    ap.add_argument("--data", type=Path, default=Path("data"))
+    ap.add_argument("--task", action="append", choices=TASK_NAMES, help="default: every task")
+    ap.add_argument("--steps", type=int, default=6000)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    ap.add_argument("--trials", type=int, default=50)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--dry-run", action="store_true", help="print the plan and stop")
+    a = ap.parse_args(argv)
+    tasks = a.task or list(TASK_NAMES)
+    t0 = time.time()
+    while True:
+        plan = build_plan(
+            a.out,
+            tasks,
+            data=a.data,
+            steps=a.steps,
+            seeds=a.seeds,
+            trials=a.trials,
+            workers=a.workers,
+            jobs=a.jobs,
+        )
+        left = [s for s in plan.steps if not s.done]
+        done = len(plan.steps) - len(left)
+        print(f"paper: {done}/{len(plan.steps)} steps done, {len(left)} left", flush=True)
+        if a.dry_run:
+            for s in plan.steps:
+                print(f"  [{'x' if s.done else ' '}] {s.name}")
+            return 0
+        if not left:
+            break
+        step = left[0]
+        print(f"paper: {step.name}\n  $ {shlex.join(step.argv)}", flush=True)
+        rc = subprocess.call(step.argv)
+        if rc != 0:
+            print(
+                f"paper: step failed (exit {rc}): {step.name}; fix it and run again",
+                file=sys.stderr,
+            )
+            return rc
+        if step.name == "report":
+            break
+    print(f"paper: finished in {time.time() - t0:.0f} s; tables in {a.out}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,115 @@
+"""Table I / Table II and the report command, from hand-made eval.json files."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from egospeedup.eval.report import load_evaluation, table1, table2
+
+
+def _eval(path, task, methods):
+    """methods: label -> list of (success, time) over configs 0..n-1 (member 0, seed 0)."""
+    trials, runs = [], []
+    for label, res in methods.items():
+        for c, (ok, t) in enumerate(res):
+            trials.append(
+                {
+                    "run": label,
+                    "config": c,
+                    "member": 0,
+                    "seed": 0,
+                    "success": ok,
+                    "time": t if ok else None,
+                    "failure": None if ok else "picking",
+                }
+            )
+        runs.append({"label": label, "trials": len(res), "failures": {"picking": 0}})
+    path.mkdir(parents=True, exist_ok=True)
+    (path / "eval.json").write_text(
+        json.dumps(
+            {"provenance": {"config": {"task": task}, "inputs": {}}, "runs": runs, "trials": trials}
+        )
+    )
+    return path
+
+
+@pytest.fixture
+def evals(tmp_path):
+    n = 12
+    block = _eval(
+        tmp_path / "b",
+        "block",
+        {
+            "nominal": [(True, 10.0)] * 6 + [(False, None)] * 6,
+            "egospeedup": [(True, 5.0)] * 12,
+            "ego_global": [(True, 6.0)] * 9 + [(False, None)] * 3,
+        },
+    )
+    rope = _eval(
+        tmp_path / "r",
+        "rope",
+        {
+            "nominal": [(True, 20.0)] * 12,
+            "egospeedup": [(True, 10.0)] * 6 + [(False, None)] * 6,
+            "ego_global": [(True, 12.0)] * n,
+        },
+    )
+    return [load_evaluation(block), load_evaluation(rope)]
+
+
+def test_table1_numbers_by_hand(evals):
+    t = table1(evals)
+    rows = {
+        r.split("|")[1].strip(): [c.strip() for c in r.split("|")[2:-1]]
+        for r in t.splitlines()
+        if r.startswith("| ") and "---" not in r
+    }
+    nom, ego = rows["nominal"], rows["**egospeedup**"]
+    # block: nominal 6/12, 10 s; egospeedup 12/12 (best, bold), 5 s, speedup 2x
+    assert nom[0].startswith("6/12 (50%)") and nom[1] == "10.00" and nom[3].startswith("1.00x")
+    assert ego[0] == "**12/12 (100%)**" and ego[1] == "5.00" and ego[3] == "2.00x"
+    # Total success pooled: nominal 18/24, egospeedup 18/24; ego_global 21/24 is the best
+    assert nom[8].startswith("18/24 (75.0%)") and rows["ego_global"][8] == "**21/24 (87.5%)**"
+    # Total speedup = mean(nominal means) / mean(method means) = 15 / 7.5
+    assert ego[9] == "2.00x"
+    # egospeedup beats nominal on block success (0 vs 1 on 6 of 12 paired trials): marked
+    assert nom[0].endswith("\\*")
+    # on rope nominal succeeds more; no mark there
+    assert not nom[4].endswith("\\*")
+
+
+def test_table2_differences(evals):
+    t = table2(evals, [("ego_global", "w/ Global Tempo"), ("ego_m5", "w/ M=5")])
+    lines = [r for r in t.splitlines() if r.startswith("| ") and "---" not in r][1:]
+    assert lines[0] == "| **egospeedup** | 75.0% | 7.50 |"  # 18/24; (5 + 10) / 2
+    assert lines[1] == "| w/ Global Tempo | +12.5 pp | +1.50 |"  # 21/24; (6 + 12) / 2 = 9
+    assert lines[2] == "| w/ M=5 | not evaluated | - |"
+
+
+def test_report_command_merges_per_method_evals(tmp_path, cli):
+    a = _eval(tmp_path / "a", "block", {"nominal": [(True, 10.0)] * 4})
+    b = _eval(tmp_path / "b", "block", {"egospeedup": [(True, 5.0)] * 4})
+    rc, out, err = cli("report", a, b, "-o", tmp_path / "out")
+    assert rc == 0, err
+    assert "4/4 (100%)" in out and (tmp_path / "out" / "table2.md").is_file()
+    assert (tmp_path / "out" / "failures.png").stat().st_size > 0
+    rc, _, err = cli("report", a, a, "-o", tmp_path / "o2")
+    assert rc == 2 and "give each method once per task" in err
+    rc, _, err = cli("report", tmp_path / "missing", "-o", tmp_path / "o3")
+    assert rc == 1 and "no such file" in err
+
+
+def test_paper_plan_skips_what_is_done(tmp_path):
+    from egospeedup.paper import build_plan
+
+    kw = dict(data=tmp_path / "data", steps=10, seeds=[0, 1], trials=5, workers=1, jobs=1)
+    plan = build_plan(tmp_path / "p", ["block"], **kw)
+    assert not any(s.done for s in plan.steps)
+    names = [s.name for s in plan.steps]
+    assert "block: retime demospeedup" in names and "block: eval speedaug" in names
+    (tmp_path / "p" / "block").mkdir(parents=True)
+    (tmp_path / "p" / "block" / "tempo.csv").write_text("x")
+    plan = build_plan(tmp_path / "p", ["block"], **kw)
+    assert [s.name for s in plan.steps if s.done] == ["block: tempo"]
