@@ -1,0 +1,241 @@
+"""LeRobot import/export on fixtures with the published v3.0 and v2.1 layouts."""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from egospeedup.lerobot import _encode_video, resample_positions
+
+LENGTHS = (12, 9, 15)
+FEATURES = {
+    "observation.state": {
+        "dtype": "float32",
+        "shape": [4],
+        "names": ["j0", "j1", "j2", "gripper.pos"],
+    },
+    "action": {"dtype": "float32", "shape": [4], "names": ["j0", "j1", "j2", "gripper.pos"]},
+    "timestamp": {"dtype": "float32", "shape": [1], "names": None},
+    "frame_index": {"dtype": "int64", "shape": [1], "names": None},
+    "episode_index": {"dtype": "int64", "shape": [1], "names": None},
+    "index": {"dtype": "int64", "shape": [1], "names": None},
+    "task_index": {"dtype": "int64", "shape": [1], "names": None},
+}
+CAM = "observation.images.front"
+
+
+def _frames(ep: int, T: int):
+    state = np.stack([np.arange(T) + 100 * ep + d for d in range(4)], 1).astype(np.float32)
+    action = state + 0.5
+    return state, action
+
+
+def _table(eps, offset=0):
+    cols = {k: [] for k in ("observation.state", "action", *FEATURES)}
+    idx = offset
+    for ep, T in eps:
+        s, a = _frames(ep, T)
+        order = np.random.default_rng(ep).permutation(T)  # rows out of order on disk
+        for t in order:
+            cols["observation.state"].append(s[t].tolist())
+            cols["action"].append(a[t].tolist())
+            cols["timestamp"].append(t / 10)
+            cols["frame_index"].append(int(t))
+            cols["episode_index"].append(ep)
+            cols["index"].append(idx + int(t))
+            cols["task_index"].append(0)
+        idx += T
+    types = {
+        "observation.state": pa.list_(pa.float32()),
+        "action": pa.list_(pa.float32()),
+        "timestamp": pa.float32(),
+    }
+    return pa.table({k: pa.array(v, type=types.get(k, pa.int64())) for k, v in cols.items()})
+
+
+def make_v3(root, video=True):
+    feats = dict(FEATURES)
+    if video:
+        feats[CAM] = {
+            "dtype": "video",
+            "shape": [16, 16, 3],
+            "names": ["height", "width", "channels"],
+        }
+    (root / "meta" / "episodes" / "chunk-000").mkdir(parents=True)
+    (root / "data" / "chunk-000").mkdir(parents=True)
+    info = {
+        "codebase_version": "v3.0",
+        "robot_type": "so101",
+        "fps": 10,
+        "chunks_size": 1000,
+        "total_episodes": len(LENGTHS),
+        "total_frames": sum(LENGTHS),
+        "total_tasks": 1,
+        "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
+        "video_path": "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4",
+        "features": feats,
+        "splits": {"train": "0:3"},
+    }
+    (root / "meta" / "info.json").write_text(json.dumps(info))
+    pq.write_table(_table(list(enumerate(LENGTHS))), root / "data/chunk-000/file-000.parquet")
+    rows, start = [], 0
+    for ep, T in enumerate(LENGTHS):
+        r = {
+            "episode_index": ep,
+            "tasks": ["pick the cube"],
+            "length": T,
+            "dataset_from_index": start,
+            "dataset_to_index": start + T,
+            "data/chunk_index": 0,
+            "data/file_index": 0,
+        }
+        if video:
+            r |= {
+                f"videos/{CAM}/chunk_index": 0,
+                f"videos/{CAM}/file_index": 0,
+                f"videos/{CAM}/from_timestamp": start / 10,
+                f"videos/{CAM}/to_timestamp": (start + T) / 10,
+            }
+        rows.append(r)
+        start += T
+    pq.write_table(pa.Table.from_pylist(rows), root / "meta/episodes/chunk-000/file-000.parquet")
+    pq.write_table(
+        pa.table({"task_index": [0], "task": ["pick the cube"]}), root / "meta/tasks.parquet"
+    )
+    if video:  # frame k of the file is a flat grey of level 10 k
+        n = sum(LENGTHS)
+        frames = np.stack([np.full((16, 16, 3), 10 * k % 250, np.uint8) for k in range(n)])
+        _encode_video(root / f"videos/{CAM}/chunk-000/file-000.mp4", frames, 10)
+    return root
+
+
+def make_v21(root):
+    feats = dict(FEATURES)
+    feats[CAM] = {"dtype": "video", "shape": [16, 16, 3], "names": ["height", "width", "channels"]}
+    (root / "meta").mkdir(parents=True)
+    (root / "data" / "chunk-000").mkdir(parents=True)
+    info = {
+        "codebase_version": "v2.1",
+        "robot_type": "g1",
+        "fps": 10,
+        "chunks_size": 1000,
+        "data_path": "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet",
+        "video_path": "videos/chunk-{episode_chunk:03d}/{video_key}/episode_{episode_index:06d}.mp4",
+        "features": feats,
+    }
+    (root / "meta" / "info.json").write_text(json.dumps(info))
+    lines, off = [], 0
+    for ep, T in enumerate(LENGTHS):
+        pq.write_table(_table([(ep, T)], off), root / f"data/chunk-000/episode_{ep:06d}.parquet")
+        lines.append(json.dumps({"episode_index": ep, "tasks": ["walk"], "length": T}))
+        off += T
+    (root / "meta" / "episodes.jsonl").write_text("\n".join(lines) + "\n")
+    (root / "meta" / "tasks.jsonl").write_text(json.dumps({"task_index": 0, "task": "walk"}) + "\n")
+    return root  # its videos are missing
+
+
+@pytest.mark.parametrize("make", [make_v3, make_v21])
+def test_import_orders_frames_and_maps_names(tmp_path, cli, make):
+    root = make(tmp_path / "ds")
+    rc, _, err = cli("import-lerobot", root, "-o", tmp_path / "r.h5")
+    assert rc == 0, err
+    assert "skipped camera features observation.images.front" in err
+    with h5py.File(tmp_path / "r.h5") as f:
+        d = f["data"]
+        assert sorted(d) == ["demo_0", "demo_1", "demo_2"] and d.attrs["fps"] == 10
+        assert d.attrs["total"] == sum(LENGTHS)
+        feats = json.loads(d.attrs["lerobot_features"])
+        assert feats["map"]["observation.state"] == "obs/state"
+        assert feats["features"]["action"]["names"][-1] == "gripper.pos"
+        for ep, T in enumerate(LENGTHS):
+            s, a = _frames(ep, T)
+            g = d[f"demo_{ep}"]
+            np.testing.assert_array_equal(g["obs/state"][()], s)  # sorted by frame_index
+            np.testing.assert_array_equal(g["actions"][()], a)
+            assert g.attrs["num_samples"] == T and "images.front" not in g["obs"]
+        assert [x.decode() for x in f["mask/train"][()]] == ["demo_0", "demo_1", "demo_2"]
+
+
+def test_images_decode_the_episode_segment_of_the_video(tmp_path, cli):
+    root = make_v3(tmp_path / "ds")
+    rc, _, err = cli("import-lerobot", root, "-o", tmp_path / "r.h5", "--images")
+    assert rc == 0, err
+    with h5py.File(tmp_path / "r.h5") as f:
+        v = f["data/demo_1/obs/images.front"][()]
+        assert v.shape == (LENGTHS[1], 16, 16, 3) and v.dtype == np.uint8
+        want = 10 * (LENGTHS[0] + np.arange(LENGTHS[1]))  # episode 1 starts at frame 12
+        np.testing.assert_allclose(v[:, 8, 8, 0], want, atol=6)
+
+
+def test_missing_videos_and_bad_datasets(tmp_path, cli):
+    root = make_v21(tmp_path / "ds")
+    rc, _, err = cli("import-lerobot", root, "-o", tmp_path / "x.h5", "--images")
+    assert rc == 1 and "episode_000000.mp4" in err and "missing" in err
+    assert not (tmp_path / "x.h5").exists()
+    rc, _, err = cli("import-lerobot", tmp_path, "-o", tmp_path / "x.h5")
+    assert rc == 1 and "no meta/info.json" in err
+    rc, _, err = cli("import-lerobot", tmp_path / "nope", "-o", tmp_path / "x.h5")
+    assert rc == 1 and "no such folder" in err
+    info = json.loads((root / "meta/info.json").read_text())
+    (root / "meta/info.json").write_text(json.dumps({**info, "codebase_version": "v9"}))
+    rc, _, err = cli("import-lerobot", root, "-o", tmp_path / "x.h5")
+    assert rc == 1 and "'v9' is not supported" in err
+    (root / "meta/info.json").write_text(json.dumps(info))
+    (root / "data/chunk-000/episode_000002.parquet").unlink()  # listed but missing
+    rc, _, err = cli("import-lerobot", root, "-o", tmp_path / "x.h5")
+    assert rc == 1 and "episode_000002.parquet" in err and "missing" in err
+    root3 = make_v3(tmp_path / "ds3", video=False)
+    info = json.loads((root3 / "meta/info.json").read_text())
+    info["features"]["observation.state"]["shape"] = [5]
+    (root3 / "meta/info.json").write_text(json.dumps(info))
+    rc, _, err = cli("import-lerobot", root3, "-o", tmp_path / "x.h5")
+    assert rc == 1 and "shape [4]" in err and "says [5]" in err
+    (tmp_path / "exists.h5").write_text("x")
+    rc, _, err = cli(
+        "import-lerobot", make_v3(tmp_path / "ds4", video=False), "-o", tmp_path / "exists.h5"
+    )
+    assert rc == 2 and "already exists" in err
+
+
+def test_resample_positions():
+    np.testing.assert_array_equal(resample_positions(np.ones(4)), [0, 1, 2, 3])
+    np.testing.assert_array_equal(resample_positions(np.full(7, 2.0)), [0, 2, 4, 6])
+    # tempo 3 over steps 0..2, then 1: 0 -> 3 -> 4 -> 5
+    np.testing.assert_array_equal(resample_positions(np.array([3, 3, 3, 1, 1, 1.0])), [0, 3, 4, 5])
+
+
+def test_round_trip_import_retime_export_import(tmp_path, cli):
+    root = make_v3(tmp_path / "ds")
+    assert cli("import-lerobot", root, "-o", tmp_path / "r.h5", "--images")[0] == 0
+    rc, _, err = cli("retime", tmp_path / "r.h5", "--factor", 2, "-o", tmp_path / "g.h5", "-H", 4)
+    assert rc == 0, err
+    rc, out, err = cli("export-lerobot", tmp_path / "g.h5", "-o", tmp_path / "fast")
+    assert rc == 0, err
+    info = json.loads((tmp_path / "fast/meta/info.json").read_text())
+    assert info["codebase_version"] == "v3.0" and info["total_episodes"] == 3
+    assert info["features"]["action"]["names"][-1] == "gripper.pos"
+    assert (tmp_path / "fast/meta/tasks.parquet").is_file() and (
+        tmp_path / "fast/meta/stats.json"
+    ).is_file()
+    stats = json.loads((tmp_path / "fast/meta/stats.json").read_text())
+    assert len(stats["observation.state"]["mean"]) == 4 and CAM in stats
+    assert cli("import-lerobot", tmp_path / "fast", "-o", tmp_path / "back.h5", "--images")[0] == 0
+    with h5py.File(tmp_path / "back.h5") as f:
+        for ep, T in enumerate(LENGTHS):
+            s, a = _frames(ep, T)
+            g = f[f"data/demo_{ep}"]
+            k = np.arange(0, T, 2)  # frames at source steps 0, 2, 4, ...
+            np.testing.assert_allclose(g["obs/state"][()], s[k])
+            np.testing.assert_allclose(
+                g["actions"][()], a[np.minimum(k + 1, T - 1)]
+            )  # a(s + v - 1)
+            assert g["obs/images.front"].shape[0] == len(k)
+    rc, _, err = cli("export-lerobot", tmp_path / "g.h5", "-o", tmp_path / "fast")
+    assert rc == 2 and "already exists" in err
+    rc, _, err = cli("export-lerobot", tmp_path / "r.h5", "-o", tmp_path / "y")
+    assert rc == 1 and "needs a retimed file" in err and not (tmp_path / "y").exists()
