@@ -216,6 +216,7 @@ def test_round_trip_import_retime_export_import(tmp_path, cli):
     assert rc == 0, err
     rc, out, err = cli("export-lerobot", tmp_path / "g.h5", "-o", tmp_path / "fast")
     assert rc == 0, err
+    assert f"3 episodes, {sum((T + 1) // 2 for T in LENGTHS)} frames (from {sum(LENGTHS)})" in out
     info = json.loads((tmp_path / "fast/meta/info.json").read_text())
     assert info["codebase_version"] == "v3.0" and info["total_episodes"] == 3
     assert info["features"]["action"]["names"][-1] == "gripper.pos"
