@@ -329,6 +329,24 @@ def segment(
     tolerance: Annotated[
         float, typer.Option(help="Object displacement (m) that marks the onset of manipulation.")
     ] = 0.01,
+    gripper: Annotated[
+        str | None,
+        typer.Option(
+            "--gripper",
+            "--gripper-index",
+            help="Gripper channel of the actions: an index or a recorded feature name such as "
+            "gripper.pos.  [default: the last]",
+            show_default=False,
+        ),
+    ] = None,
+    onset: Annotated[
+        str,
+        typer.Option(
+            help="Onset of manipulation from: object (motion of an object observation), "
+            "gripper (the gripper state settling), motion (the arm state moving), or auto "
+            "(the first the file has)."
+        ),
+    ] = "auto",
 ) -> None:
     """Segment robot episodes into four phases: approach, grasp, manipulation, release.
 
@@ -340,9 +358,16 @@ def segment(
     """
     from egospeedup.segment import phase_names_of, segment_to_csv
 
-    b = segment_to_csv(
-        robot, output, object_key=object_key, threshold=threshold, tolerance=tolerance
+    b, used = segment_to_csv(
+        robot,
+        output,
+        object_key=object_key,
+        threshold=threshold,
+        tolerance=tolerance,
+        gripper=gripper,
+        onset=onset,
     )
+    typer.echo(used)
     names = phase_names_of(robot)
     lengths = [list(map(int, (v[1:] - v[:-1]))) for v in b.values()]
     means = [sum(x[p] for x in lengths) / len(lengths) for p in range(len(names))]

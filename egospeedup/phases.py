@@ -232,6 +232,68 @@ def object_points(key: str, values: np.ndarray) -> np.ndarray:
     return v.reshape(v.shape[0], -1, 3)
 
 
+def gripper_events(grip: np.ndarray, threshold: float = GRIP_THRESHOLD) -> tuple[int, int]:
+    """(close, open) steps of a gripper command: the first step above ``threshold`` and
+    the first later step back at or below it.
+
+    Raises:
+        SegmentationError: the gripper never closes, is closed from the start, or never
+            opens again.
+    """
+    g = np.asarray(grip, dtype=np.float64).reshape(-1)
+    closed = g > threshold
+    if not closed.any():
+        raise SegmentationError("the gripper never closes (no grasp event)")
+    close = int(np.argmax(closed))
+    if close == 0:
+        raise SegmentationError("the gripper is closed from the first step (no approach)")
+    reopen = np.nonzero(~closed[close:])[0]
+    if reopen.size == 0:
+        raise SegmentationError("the gripper never opens again (no release event)")
+    return close, close + int(reopen[0])
+
+
+def signal_onset(
+    signal: np.ndarray, close: int, open_: int, mode: str, rel_tol: float = 0.05
+) -> int:
+    """Onset of manipulation without object observations, between the close and open.
+
+    ``mode="motion"``: the first step after the close at which some channel of the arm's
+    state has moved more than ``rel_tol`` of its range over the episode from its value
+    at the close (the arm starts carrying). ``mode="gripper"``: the first step after the
+    close at which the gripper *state* has settled (its step-to-step change below
+    ``rel_tol`` of its range after it moved): the fingers stopped on the object.
+
+    Args:
+        signal: (T, D) the arm state (motion) or (T,) / (T, 1) the gripper state.
+
+    Returns:
+        onset step with ``close < onset < open_``.
+
+    Raises:
+        SegmentationError: no such step.
+    """
+    x = np.asarray(signal, dtype=np.float64).reshape(len(signal), -1)
+    span = x.max(0) - x.min(0)
+    span = np.where(span > 0, span, 1.0)
+    if mode == "motion":
+        moved = (np.abs(x[close + 1 : open_] - x[close]) / span).max(1) > rel_tol
+        if not moved.any():
+            raise SegmentationError(
+                f"the arm state moves less than {rel_tol:.0%} of its range between grasp and release"
+            )
+        return close + 1 + int(np.argmax(moved))
+    if mode == "gripper":
+        step = (np.abs(np.diff(x, axis=0)) / span).max(1)  # step[t] = |x[t+1] - x[t]|
+        started = False
+        for t in range(close, open_ - 1):
+            started = started or step[t] >= rel_tol
+            if started and step[t] < rel_tol:
+                return max(t + 1, close + 1)
+        raise SegmentationError("the gripper state never settles between grasp and release")
+    raise ValueError(f"mode must be 'motion' or 'gripper', got {mode!r}")
+
+
 def segment_events(
     grip: np.ndarray,
     points: np.ndarray,
@@ -259,18 +321,8 @@ def segment_events(
     Raises:
         SegmentationError: an event is missing or the phases would be empty.
     """
-    g = np.asarray(grip, dtype=np.float64).reshape(-1)
-    T = g.shape[0]
-    closed = g > threshold
-    if not closed.any():
-        raise SegmentationError("the gripper never closes (no grasp event)")
-    close = int(np.argmax(closed))
-    if close == 0:
-        raise SegmentationError("the gripper is closed from the first step (no approach)")
-    reopen = np.nonzero(~closed[close:])[0]
-    if reopen.size == 0:
-        raise SegmentationError("the gripper never opens again (no release event)")
-    open_ = close + int(reopen[0])
+    close, open_ = gripper_events(grip, threshold)
+    T = np.asarray(grip).reshape(-1).shape[0]
     pts = np.asarray(points, dtype=np.float64)
     moved = np.linalg.norm(pts[close + 1 : open_] - pts[close], axis=-1).max(axis=-1) > tolerance
     if not moved.any():

@@ -1,12 +1,15 @@
 """`egospeedup segment`: robot phase boundaries from the recorded data.
 
 The grasp and release boundaries come from the gripper command in the actions (its last
-dimension), the onset of manipulation from the object state in the observations (see
-:func:`egospeedup.phases.segment_events`). Needs numpy and h5py only.
+dimension, or ``--gripper``), the onset of manipulation from the object state in the
+observations (see :func:`egospeedup.phases.segment_events`); for data without object
+observations (an imported LeRobot dataset) from the gripper state settling or the arm
+state moving (:func:`egospeedup.phases.signal_onset`). Needs numpy and h5py only.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -18,8 +21,10 @@ from egospeedup.phases import (
     GRIP_THRESHOLD,
     MOTION_TOLERANCE,
     SegmentationError,
+    gripper_events,
     object_points,
     segment_events,
+    signal_onset,
     write_phase_table,
 )
 
@@ -37,25 +42,125 @@ def phase_names_of(robot_path: str | Path) -> tuple[str, ...]:
     return tuple(names) if names and len(names) == 4 else GENERIC_PHASE_NAMES
 
 
-def _object_key(obs, path: Path, name: str, key: str | None) -> str:
-    keys = list(obs) if obs is not None else []
-    if key is not None:
-        if key not in keys:
-            raise InputError(
-                path,
-                f"episode {name!r}",
-                f"has no obs/{key}; observation keys: {', '.join(keys) or 'none'}",
-            )
-        return key
-    found = [k for k in keys if k.endswith(("_poses", "_keypoints"))]
-    if not found:
-        raise InputError(
-            path,
-            f"episode {name!r}",
-            f"no object-state observation (obs/*_poses or obs/*_keypoints) among {', '.join(keys) or 'none'}; "
-            "pass --object-key",
+ONSETS = ("auto", "object", "gripper", "motion")
+"""Where the manipulation onset comes from: object motion (an obs/*_poses or *_keypoints
+key), the gripper state settling, or the arm state moving; auto picks the first that the
+file has."""
+
+
+@dataclass(frozen=True)
+class SegmentPlan:
+    """What segmentation reads: the gripper channel of the actions and the onset source."""
+
+    grip_index: int
+    onset: str
+    key: str | None
+    """The obs key of the onset signal (object state, gripper state or arm state)."""
+    channel: int | None
+    """Channel of ``key`` holding the gripper state: the onset signal (``gripper``), or
+    the channel left out of the arm state (``motion``)."""
+
+    def describe(self, action_names: list[str] | None = None) -> str:
+        g = action_names[self.grip_index] if action_names else f"index {self.grip_index}"
+        src = {
+            "object": f"object motion in obs/{self.key}",
+            "gripper": f"the gripper state settling (obs/{self.key}[{self.channel}])",
+            "motion": f"the arm state moving (obs/{self.key})",
+        }[self.onset]
+        return f"grasp/release from the gripper command (action {g}); manipulation onset from {src}"
+
+
+def _lerobot_names(data) -> dict:
+    """Feature names recorded by import-lerobot: {'action': [...], 'obs/<key>': [...]}."""
+    import json
+
+    if "lerobot_features" not in data.attrs:
+        return {}
+    meta = json.loads(data.attrs["lerobot_features"])
+    return {
+        meta["map"].get(k, k): list(f.get("names") or [])
+        for k, f in meta.get("features", {}).items()
+        if isinstance(f.get("names"), list)
+    }
+
+
+def plan_segmentation(
+    robot_path: Path,
+    data,
+    first: str,
+    *,
+    object_key: str | None = None,
+    gripper: str | None = None,
+    onset: str = "auto",
+) -> SegmentPlan:
+    """Resolve the gripper channel and the onset source once, from the first episode.
+
+    ``gripper``: an action index (``"-1"``, the default, is the last) or a feature name
+    recorded by ``import-lerobot`` (``gripper.pos``).
+    """
+    if onset not in ONSETS:
+        raise UsageError(f"--onset {onset!r}; expected one of {', '.join(ONSETS)}")
+    names = _lerobot_names(data)
+    grp = data[first]
+    A = grp["actions"].shape[1]
+    act_names = names.get("actions") or []
+    if gripper is None or gripper.lstrip("-").isdigit():
+        gi = int(gripper or -1)
+        if not -A <= gi < A:
+            raise UsageError(f"--gripper-index {gi} is outside the {A} action dimensions")
+    elif gripper in act_names:
+        gi = act_names.index(gripper)
+    else:
+        raise UsageError(
+            f"--gripper {gripper!r} is not an action name of {robot_path}; names: "
+            + (", ".join(act_names) or "none recorded (give an index)")
         )
-    return found[0]
+    gi %= A
+    obs = grp.get("obs")
+    keys = list(obs) if obs is not None else []
+    if onset in ("auto", "object"):
+        found = (
+            [object_key]
+            if object_key
+            else [k for k in keys if k.endswith(("_poses", "_keypoints"))]
+        )
+        if object_key and object_key not in keys:
+            raise InputError(
+                robot_path,
+                f"episode {first!r}",
+                f"has no obs/{object_key}; observation keys: {', '.join(keys) or 'none'}",
+            )
+        if found:
+            return SegmentPlan(gi, "object", found[0], None)
+        if onset == "object":
+            raise InputError(
+                robot_path,
+                f"episode {first!r}",
+                f"no object-state observation (obs/*_poses or obs/*_keypoints) among {', '.join(keys) or 'none'}; "
+                "pass --object-key, or --onset gripper or motion",
+            )
+    if onset in ("auto", "gripper") and act_names:
+        gname = act_names[gi]
+        for k in keys:
+            if gname in names.get(f"obs/{k}", []):
+                return SegmentPlan(gi, "gripper", k, names[f"obs/{k}"].index(gname))
+        if onset == "gripper":
+            raise InputError(
+                robot_path, "", f"no observation channel named {gname!r} (the gripper state)"
+            )
+    elif onset == "gripper":
+        raise InputError(robot_path, "", "no recorded feature names to find the gripper state by")
+    arm = next((k for k in ("state", "joint_pos") if k in keys), None) or next(
+        (k for k in keys if obs[k].ndim == 2 and np.issubdtype(obs[k].dtype, np.floating)), None
+    )
+    if arm is None:
+        raise InputError(
+            robot_path, f"episode {first!r}", "has no numeric observation to find the onset in"
+        )
+    gname = act_names[gi] if act_names else None
+    arm_names = names.get(f"obs/{arm}", [])
+    skip = arm_names.index(gname) if gname in arm_names else None  # not the gripper itself
+    return SegmentPlan(gi, "motion", arm, skip)
 
 
 def segment_file(
@@ -64,12 +169,16 @@ def segment_file(
     object_key: str | None = None,
     threshold: float = GRIP_THRESHOLD,
     tolerance: float = MOTION_TOLERANCE,
-) -> dict[str, np.ndarray]:
-    """Boundaries ``[0, close, onset, open, T]`` of every episode, in natural order.
+    gripper: str | None = None,
+    onset: str = "auto",
+) -> tuple[dict[str, np.ndarray], str]:
+    """Boundaries ``[0, close, onset, open, T]`` of every episode, in natural order, and a
+    line saying which signals were used (:class:`SegmentPlan`).
 
     Raises:
         InputError: an unreadable file, a missing observation, or an episode whose events
             cannot be found (named, with the reason).
+        UsageError: a bad --gripper / --onset.
     """
     robot_path = Path(robot_path)
     if tolerance <= 0:
@@ -81,37 +190,56 @@ def segment_file(
         if not names:
             raise InputError(robot_path, "/data", "holds no episodes")
         for name in names:
-            grp = data[name]
-            if "actions" not in grp:
+            if "actions" not in data[name]:
                 raise InputError(
                     robot_path,
                     f"episode {name!r}",
                     "has no 'actions' dataset; expected actions (T, A)",
                 )
+        plan = plan_segmentation(
+            robot_path, data, names[0], object_key=object_key, gripper=gripper, onset=onset
+        )
+        for name in names:
+            grp = data[name]
             actions = read_actions(f, robot_path, name)
             obs = grp.get("obs")
-            key = _object_key(obs, robot_path, name, object_key)
-            values = obs[key][()]
+            if obs is None or plan.key not in obs:
+                raise InputError(robot_path, f"episode {name!r}", f"has no obs/{plan.key}")
+            values = obs[plan.key][()]
             if len(values) != len(actions):
                 raise InputError(
                     robot_path,
                     f"episode {name!r}",
-                    f"obs/{key} has {len(values)} steps but actions have {len(actions)}",
+                    f"obs/{plan.key} has {len(values)} steps but actions have {len(actions)}",
                 )
+            grip = actions[:, plan.grip_index]
             try:
-                out[name] = segment_events(
-                    actions[:, -1], object_points(key, values), threshold, tolerance
-                )
+                if plan.onset == "object":
+                    out[name] = segment_events(
+                        grip, object_points(plan.key, values), threshold, tolerance
+                    )
+                else:
+                    close, open_ = gripper_events(grip, threshold)
+                    sig = values.reshape(len(values), -1)
+                    if plan.onset == "gripper":
+                        sig = sig[:, plan.channel]
+                    elif plan.channel is not None:
+                        sig = np.delete(sig, plan.channel, axis=1)
+                    on = signal_onset(sig, close, open_, plan.onset)
+                    out[name] = np.array([0, close, on, open_, len(actions)], dtype=np.int64)
             except SegmentationError as exc:
                 raise InputError(
                     robot_path, f"episode {name!r}", f"cannot segment: {exc}"
                 ) from None
-    return out
+        desc = plan.describe(_lerobot_names(data).get("actions"))
+    return out, desc
 
 
-def segment_to_csv(robot_path: str | Path, out_path: str | Path, **kwargs) -> dict[str, np.ndarray]:
+def segment_to_csv(
+    robot_path: str | Path, out_path: str | Path, **kwargs
+) -> tuple[dict[str, np.ndarray], str]:
     """Segment a robot file and write the phase table CSV (phase names as the schema)."""
     check_output_path(out_path, [robot_path])
-    boundaries = segment_file(robot_path, **kwargs)
+    boundaries, desc = segment_file(robot_path, **kwargs)
     write_phase_table(out_path, boundaries, phase_names_of(robot_path))
-    return boundaries
+    return boundaries, desc

@@ -69,7 +69,7 @@ def test_segment_file_and_cli(tmp_path, cli):
                     20, 14
                 ),
             )
-    assert segment_file(path)["demo_1"].tolist() == [0, 5, 9, 15, 20]
+    assert segment_file(path)[0]["demo_1"].tolist() == [0, 5, 9, 15, 20]
     rc, _out, err = cli("segment", path, "-o", tmp_path / "p.csv")
     assert rc == 0, err
     t = read_phase_table(tmp_path / "p.csv")
@@ -82,3 +82,56 @@ def test_segment_file_and_cli(tmp_path, cli):
     assert (
         rc == 1 and "demo_1" in err and "never closes" in err and not (tmp_path / "q.csv").exists()
     )
+
+
+def test_signal_onset_by_hand():
+    from egospeedup.phases import signal_onset
+
+    # arm state: still until step 6, then moving; close at 3, open at 12
+    arm = np.zeros((15, 2))
+    arm[6:, 0] = np.arange(1, 10)
+    assert signal_onset(arm, 3, 12, "motion") == 6
+    # gripper state: closes over steps 3..6, stops on the object from 7
+    g = np.array([0, 0, 0, 0, 0.3, 0.6, 0.8, 0.8, 0.8, 0.8, 0.8, 0.5, 0, 0, 0])
+    assert signal_onset(g, 3, 11, "gripper") == 7
+
+
+def test_segment_imported_data_without_object_observations(tmp_path, cli):
+    """Gripper by feature name; onset from the gripper state, else from arm motion."""
+    import json
+
+    T = 20
+    act = np.zeros((T, 3), np.float32)
+    act[5:15, 1] = 1.0  # the gripper is channel 1, named gripper.pos
+    state = np.zeros((T, 3), np.float32)
+    state[5:9, 1] = [0.2, 0.5, 0.7, 0.7]
+    state[9:15, 1] = 0.7
+    state[11:, 0] = np.arange(T - 11)  # the arm carries from step 11
+    path = tmp_path / "imp.h5"
+    names = ["j0", "gripper.pos", "j2"]
+    with h5py.File(path, "w") as f:
+        for e in range(2):
+            g = f.create_group(f"data/demo_{e}")
+            g["actions"], g["obs/state"] = act, state
+        f["data"].attrs["lerobot_features"] = json.dumps(
+            {
+                "map": {"observation.state": "obs/state", "action": "actions"},
+                "features": {"observation.state": {"names": names}, "action": {"names": names}},
+            }
+        )
+    rc, out, err = cli("segment", path, "-o", tmp_path / "p.csv", "--gripper", "gripper.pos")
+    assert rc == 0, err
+    assert "gripper state settling (obs/state[1])" in out
+    assert "demo_0,grasp,5,8" in (tmp_path / "p.csv").read_text()
+    rc, out, err = cli(
+        "segment", path, "-o", tmp_path / "m.csv", "--gripper", 1, "--onset", "motion"
+    )
+    assert rc == 0, err
+    assert (
+        "arm state moving (obs/state)" in out
+        and "demo_1,grasp,5,12" in (tmp_path / "m.csv").read_text()
+    )
+    rc, _, err = cli("segment", path, "-o", tmp_path / "x.csv", "--gripper", "claw")
+    assert rc == 2 and "names: j0, gripper.pos, j2" in err
+    rc, _, err = cli("segment", path, "-o", tmp_path / "x.csv", "--onset", "object")
+    assert rc == 1 and "no object-state observation" in err
