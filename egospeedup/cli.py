@@ -9,6 +9,7 @@ Heavy libraries are imported inside the commands that need them, so ``--help``,
 
 from __future__ import annotations
 
+import inspect
 import sys
 from collections.abc import Sequence
 from enum import Enum
@@ -42,7 +43,11 @@ def _root(
     version: Annotated[
         bool,
         typer.Option(
-            "--version", callback=_version, is_eager=True, help="Print the version and exit."
+            "--version",
+            callback=_version,
+            is_eager=True,
+            help="Print the version and exit.",
+            metavar="",
         ),
     ] = False,
 ) -> None:
@@ -537,7 +542,10 @@ def train(
         ),
     ] = None,
     resume: Annotated[
-        bool, typer.Option("--resume", help="Continue the run(s) in OUTPUT from their checkpoints.")
+        bool,
+        typer.Option(
+            "--resume", help="Continue the run(s) in OUTPUT from their checkpoints.", metavar=""
+        ),
     ] = False,
 ) -> None:
     """Train the flow-matching action-chunk policy (compact ManiFlow) on robot files.
@@ -675,6 +683,7 @@ def eval_(
             "--gripper-hysteresis/--no-gripper-hysteresis",
             help="Decode the gripper command as open/closed with hysteresis (close above 0.6, "
             "open below 0.4), the same for every run.",
+            metavar="",
         ),
     ] = True,
     allow_incomplete: Annotated[
@@ -682,6 +691,7 @@ def eval_(
         typer.Option(
             "--allow-incomplete",
             help="Evaluate runs whose training stopped before its configured steps (warns).",
+            metavar="",
         ),
     ] = False,
 ) -> None:
@@ -796,7 +806,9 @@ def import_lerobot_(
     ],
     images: Annotated[
         bool,
-        typer.Option("--images", help="Also decode the camera features into uint8 obs/<camera>."),
+        typer.Option(
+            "--images", help="Also decode the camera features into uint8 obs/<camera>.", metavar=""
+        ),
     ] = False,
 ) -> None:
     """Convert a LeRobot dataset into a robot file (one /data/demo_<episode_index> each).
@@ -904,3 +916,14 @@ def _command_names() -> set[str]:
 def run() -> None:
     """Console-script entry point."""
     raise SystemExit(main())
+
+
+def _reflow(doc: str) -> str:
+    """A docstring as help text: the line breaks inside a paragraph become spaces (rich
+    keeps them, so sentences broke mid-line), paragraphs stay apart."""
+    return "\n\n".join(" ".join(p.split()) for p in inspect.cleandoc(doc).split("\n\n"))
+
+
+for _cmd in app.registered_commands:
+    if _cmd.help is None and _cmd.callback is not None and _cmd.callback.__doc__:
+        _cmd.help = _reflow(_cmd.callback.__doc__)

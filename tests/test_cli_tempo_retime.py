@@ -219,11 +219,14 @@ def test_help_reads_and_light_imports(tmp_path, robot_file, human_file):
         f"rc = main(['tempo', {str(robot_file)!r}, {str(human_file)!r}, '-o', {str(tmp_path / 't.csv')!r}]); "
         f"rc += main(['retime', {str(robot_file)!r}, '--tempo', {str(tmp_path / 't.csv')!r}, '-o', {str(tmp_path / 'r.h5')!r}]); "
         f"rc += main(['segment', {str(robot_file)!r}, '--object-key', 'joint_pos', '--tolerance', '0.001', '-o', {str(tmp_path / 's.csv')!r}]); "
-        "heavy = [m for m in ('torch', 'mujoco') if m in sys.modules]; print('HEAVY', heavy, rc)"
+        "heavy = [m for m in ('torch', 'mujoco', 'pyarrow', 'sklearn', 'av', 'scipy', 'matplotlib') "
+        "if m in sys.modules]; print('HEAVY', heavy, rc)"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert "HEAVY [] 0" in res.stdout
-    for args in ([], ["tempo"], ["retime"], ["segment"], ["collect"], ["train"], ["eval"]):
+    from egospeedup.cli import _command_names
+
+    for args in ([], *([c] for c in sorted(_command_names()))):
         res = subprocess.run(
             [sys.executable, "-m", "egospeedup", *args, "--help"], capture_output=True, text=True
         )
