@@ -541,6 +541,16 @@ def train(
             show_default=False,
         ),
     ] = None,
+    autospeed: Annotated[
+        str | None,
+        typer.Option(
+            "--autospeed",
+            metavar="LO:HI",
+            help="AutoSpeed: candidate tempos LO..HI (step 0.1, below 1 allowed), targets "
+            "selected per sample in training (paper: 0.8:2.2; plain robot file; dit).",
+            show_default=False,
+        ),
+    ] = None,
     resume: Annotated[
         bool,
         typer.Option(
@@ -563,6 +573,9 @@ def train(
     from egospeedup.policy.train import MemberSpec, train_jobs
 
     aug = parse_tempo_range(speed_aug, "--speed-aug") if speed_aug is not None else None
+    auto = parse_tempo_range(autospeed, "--autospeed") if autospeed is not None else None
+    if aug and auto:
+        raise UsageError("--speed-aug and --autospeed are different methods; give one")
 
     seeds = list(dict.fromkeys(seed or [0]))
     stems = [d.stem for d in data]
@@ -589,6 +602,7 @@ def train(
                 lr_final=lr_final,
                 horizon=horizon,
                 speed_aug=aug,
+                autospeed=auto,
             )
             specs.append(MemberSpec(d, run, cfg))
     results = train_jobs(specs, jobs, resume=resume, progress=True)

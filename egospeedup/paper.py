@@ -10,8 +10,8 @@ prints what is left. Per task, under ``OUT/<task>/``:
 - retimed files: nominal (1x), Global 2x and 4x, EgoSpeedUp and its ablations, and
   DemoSpeedup (labels from a Nominal proxy with twice the chunk, ``train --horizon 32``,
   then ``entropy`` and ``retime --labels``);
-- policies: every method with the same budget and training seeds, SpeedAug-prior from
-  the nominal file with ``--speed-aug 1:3``;
+- policies: every method with the same budget and training seeds; SpeedAug-prior
+  (``--speed-aug 1:3``) and AutoSpeed (``--autospeed 0.8:2.2``) from the plain robot file;
 - one evaluation per method (trials are reproducible per (configuration, seed), so the
   per-method evaluations pair exactly as one joint evaluation would);
 - finally ``egospeedup report`` over both tasks into ``OUT/``: table1.md, table2.md,
@@ -51,8 +51,10 @@ RETIMED = {  # method -> retime options (a method's label is its run folder's na
     "ego_median": ["--tempo", "tempo_median.csv"],
     "demospeedup": ["--labels", "labels.csv"],
 }
-TABLE1 = ("nominal", "global2x", "global4x", "demospeedup", "speedaug", "egospeedup")
-"""Table I's methods in the paper's order (AutoSpeed is not in this tool yet)."""
+TABLE1 = ("nominal", "global2x", "global4x", "demospeedup", "speedaug", "autospeed", "egospeedup")
+"""Table I's methods in the paper's order."""
+TRAINED = {"speedaug": ["--speed-aug", "1:3"], "autospeed": ["--autospeed", "0.8:2.2"]}
+"""Methods that change the training, not the data: trained from the plain robot file."""
 PROXY_HORIZON = 32
 """DemoSpeedup's proxy chunk: twice the final H = 16 (the original's 'geometric consistency')."""
 
@@ -192,15 +194,16 @@ def build_plan(
                 )
         if not fresh and not partial:
             plan.add(f"{task}: train the retimed methods", [], [pol], True)
-        ok, started = _trained(pol / "speedaug", steps, seeds)
-        plan.add(
-            f"{task}: train speedaug",
-            [*exe, "train", str(robot), "-o", str(pol / "speedaug"), "--speed-aug", "1:3", *common]
-            + (["--resume"] if started and not ok else []),
-            [pol / "speedaug"],
-            ok,
-        )
-        for m in [*RETIMED, "speedaug"]:
+        for m, opts in TRAINED.items():
+            ok, started = _trained(pol / m, steps, seeds)
+            plan.add(
+                f"{task}: train {m}",
+                [*exe, "train", str(robot), "-o", str(pol / m), *opts, *common]
+                + (["--resume"] if started and not ok else []),
+                [pol / m],
+                ok,
+            )
+        for m in [*RETIMED, *TRAINED]:
             e = d / "eval" / m
             plan.add(
                 f"{task}: eval {m}",
@@ -220,7 +223,7 @@ def build_plan(
                 [e / "eval.json"],
                 _evaluated(e, m, trials * len(seeds)),
             )
-    evals = [str(out / t / "eval" / m) for t in tasks for m in [*RETIMED, "speedaug"]]
+    evals = [str(out / t / "eval" / m) for t in tasks for m in [*RETIMED, *TRAINED]]
     plan.add("report", [*exe, "report", *evals, "-o", str(out)], [out / "table1.md"], False)
     return plan
 

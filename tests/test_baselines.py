@@ -5,6 +5,8 @@ DemoSpeedup's walk and labels, SpeedAug's per-sample tempo, retime's padding bou
 
 from __future__ import annotations
 
+import json
+
 import h5py
 import numpy as np
 import pytest
@@ -218,3 +220,54 @@ def test_entropy_labels_every_step_and_feeds_retime(tmp_path, cli):
     assert rc == 0, err
     rc, _, err = cli(*args[:4], tmp_path / "x.csv", "--plot", tmp_path / "l.txt")
     assert rc == 2 and ".png, .svg, .pdf" in err and not (tmp_path / "x.csv").exists()
+
+
+def test_autospeed_candidates_by_hand():
+    from egospeedup.policy import autospeed as AS
+
+    v = AS.candidate_tempos(0.8, 2.2)
+    assert len(v) == 15 and v[0] == 0.8 and v[-1] == 2.2 and np.isclose(v[2], 1.0)
+    H = 16
+    N = AS.window_length(H, 2.2)
+    assert N == 36
+    w = np.random.default_rng(0).normal(size=(N, 3))
+    M = AS.resample_matrices(np.array([1.0, 2.0, 0.8]), H, N)
+    np.testing.assert_allclose(M[0] @ w, w[:H], atol=1e-9)  # v = 1: the original actions
+    np.testing.assert_allclose(M[1] @ w, w[0 : 2 * H : 2], atol=1e-9)  # integer offsets 2j
+    # the DCT matrix is orthonormal
+    D = AS.dct_matrix(N)
+    np.testing.assert_allclose(D @ D.T, np.eye(N), atol=1e-12)
+    wt = AS.speed_weight(v, 1.3)
+    assert np.isclose(wt[0] / wt[-1], 1.3) and np.all(np.diff(wt) < 0)  # faster: cheaper
+    err = torch.tensor([[1.0, 1.0, 1.0], [1.0, 2.0, 0.5]])
+    tempos = torch.tensor([1.0, 1.5, 2.0])
+    weight = torch.tensor([1.2, 1.1, 1.0])
+    assert AS.select(err, weight, tempos).tolist() == [2, 2]
+    # the consistency term pulls towards the ratio head's v_hat: row 0 costs 1.2, 2.1,
+    # 2.0 -> v = 1; row 1 costs 1.2, 3.2, 1.0 -> still v = 2
+    assert AS.select(err, weight, tempos, torch.tensor([1.0, 1.0]), lam=1.0).tolist() == [0, 2]
+    assert AS.schedule(0, 800) == ("s1", 0.0) and AS.schedule(100, 800)[0] == "s2"
+    assert AS.schedule(300, 800) == ("s2", 0.5) and AS.schedule(400, 800) == ("s3", 1.0)
+
+
+def test_autospeed_trains_resumes_and_acts(tmp_path, cli):
+    from egospeedup.policy.policy import Policy
+
+    src = make_robot_file(tmp_path / "r.h5", episodes=3, seed=2)
+    small = ["--batch-size", 8, "--threads", 1, "--checkpoint-every", 4]
+    args = ["train", src, "-o", tmp_path / "auto", "--autospeed", "0.8:2.2", *small]
+    rc, _, err = cli(*args, "--steps", 8)
+    assert rc == 0, err
+    ck = torch.load(tmp_path / "auto" / "checkpoint.pt", weights_only=True)
+    assert ck["step"] == 8 and "ratio_head" in ck
+    cfg = json.loads((tmp_path / "auto" / "config.json").read_text())
+    assert cfg["train"]["autospeed"] == [0.8, 2.2]
+    rc, _, err = cli(*args, "--steps", 12, "--resume")
+    assert rc == 0, err
+    assert torch.load(tmp_path / "auto" / "checkpoint.pt", weights_only=True)["step"] == 12
+    pol = Policy(tmp_path / "auto")
+    with h5py.File(src) as f:
+        obs = {k: f["data/demo_0/obs"][k][0] for k in pol.obs_keys}
+    assert pol.act(obs).shape == (pol.action_dim,)
+    rc, _, err = cli("train", src, "-o", tmp_path / "x", "--autospeed", "2:1", "--steps", 1)
+    assert rc == 2 and "--autospeed" in err

@@ -82,6 +82,10 @@ class TrainConfig:
     input. None: off. The paper's comparison uses 1:3. The original code is not public:
     a uniform draw per sample is the widest prior over the range (every window sees every
     tempo over training), which the method's later RL stage would narrow."""
+    autospeed: list[float] | None = None
+    """AutoSpeed (Hu et al. 2026): ``[lo, hi]`` of the candidate tempos (grid step 0.1;
+    below 1 allowed); targets selected per sample during training, see
+    :mod:`egospeedup.policy.autospeed`. None: off. The paper's comparison uses 0.8:2.2."""
     flow_steps: int = 10
     """Euler steps of the sampler at inference (paper: 10)."""
     checkpoint_every: int = 1000
@@ -102,8 +106,9 @@ class TrainConfig:
         kw = {k: v for k, v in d.items() if k in known}
         if "betas" in kw:
             kw["betas"] = tuple(kw["betas"])
-        if kw.get("speed_aug") is not None:
-            kw["speed_aug"] = [float(x) for x in kw["speed_aug"]]
+        for k in ("speed_aug", "autospeed"):
+            if kw.get(k) is not None:
+                kw[k] = [float(x) for x in kw[k]]
         return cls(**kw)
 
 

@@ -104,13 +104,15 @@ class _Tensors:
         rel: dict | None,
         obs_clip: float = 0.0,
         speed_aug: tuple[float, float] | None = None,
+        window: int | None = None,
     ) -> None:
         self.obs = obs_n.encode(torch.from_numpy(data.obs).to(device), obs_clip)
         self.rel, self.obs_scale, self.act_scale = rel, obs_n.scale, act_n.scale
         self.hist = torch.from_numpy(data.history[idx]).to(device)
         base = chunk_base(data.obs[idx], rel, data.action_dim)[:, None, :]
         self.speed_aug = speed_aug
-        if speed_aug is not None:  # chunks are built per batch (see batch())
+        self.window = window
+        if speed_aug is not None or window is not None:  # chunks built per batch
             self.act_n, self.horizon = act_n, data.horizon
             self.actions = torch.from_numpy(data.actions).to(device)
             self.step = torch.from_numpy(idx.astype(np.int64)).to(device)
@@ -143,6 +145,13 @@ class _Tensors:
             x1 = x1.clone()
             x1[:, :, :d] -= (2.0 * eps / self.act_scale[:d])[:, None, :]
         return x1, obs, valid
+
+    def windows(self, rows: torch.Tensor) -> torch.Tensor:
+        """AutoSpeed's (B, N, A) normalised windows of future actions from each row's step
+        (the last action repeated past the episode end)."""
+        ones = torch.ones(len(rows), dtype=torch.float64, device=rows.device)
+        w, _ = speed_chunks(self.actions, self.step[rows], self.last[rows], ones, self.window)
+        return self.act_n.encode(w - self.base[rows])
 
     def _speed_batch(
         self, rows: torch.Tensor, generator: torch.Generator | None
@@ -191,7 +200,26 @@ class _Member:
             - chunk_base(data.obs[train_idx], rel, data.action_dim)[:, None, :]
         )
         valid = data.valid[train_idx]
-        if cfg.speed_aug is not None:  # the range of targets over the tempo range
+        self.window = None
+        if cfg.autospeed is not None:  # the range of every window entry
+            from egospeedup.policy.autospeed import window_length
+
+            if data.retimed:
+                raise UsageError(
+                    f"--autospeed builds its own targets from the actions; give the plain robot "
+                    f"file, not the retimed {spec.data_path}"
+                )
+            self.window = window_length(data.horizon, max(cfg.autospeed))
+            w, _ = speed_chunks(
+                torch.from_numpy(data.actions),
+                torch.from_numpy(train_idx.astype(np.int64)),
+                torch.from_numpy(data.episode_last[train_idx]),
+                torch.ones(len(train_idx), dtype=torch.float64),
+                self.window,
+            )
+            targets = w.numpy() - chunk_base(data.obs[train_idx], rel, data.action_dim)[:, None, :]
+            valid = np.ones(targets.shape[:2], dtype=bool)
+        elif cfg.speed_aug is not None:  # the range of targets over the tempo range
             if data.retimed:
                 raise UsageError(
                     f"--speed-aug builds its own chunks from the actions; give the plain robot "
@@ -240,9 +268,10 @@ class _Member:
         rel = self.meta.relative
         clip = self.cfg.obs_clip
         aug = tuple(self.cfg.speed_aug) if self.cfg.speed_aug is not None else None
-        self.tr = _Tensors(self.data, self.train_idx, o, a, self.device, rel, clip, aug)
+        w = self.window
+        self.tr = _Tensors(self.data, self.train_idx, o, a, self.device, rel, clip, aug, w)
         self.va = (
-            _Tensors(self.data, self.val_idx, o, a, self.device, rel, clip, aug)
+            _Tensors(self.data, self.val_idx, o, a, self.device, rel, clip, aug, w)
             if len(self.val_idx)
             else None
         )
@@ -465,6 +494,13 @@ def train_group(
             raise UsageError("runs resumed together must have stopped at the same step")
     for m in members:
         m.tensors()
+    if cfg.autospeed is not None:  # its own loop (per-sample selection, stages, ratio head)
+        from egospeedup.policy.autospeed_train import train_autospeed
+
+        return [
+            train_autospeed(m, model, ema, resume, progress, stop_after, count_parameters(model))
+            for m, model, ema in zip(members, models, emas)
+        ]
     params, _ = stack_module_state(models)
     ema_params, _ = stack_module_state(emas)
     ema_params = {k: v.detach() for k, v in ema_params.items()}
