@@ -215,6 +215,15 @@ def retime(
     casual_factor: Annotated[
         int, typer.Option(min=1, help="DemoSpeedup's step through casual runs (--labels).")
     ] = 4,
+    link: Annotated[
+        bool,
+        typer.Option(
+            "--link",
+            help="Write a small file whose observations are HDF5 external links to ROBOT "
+            "(for large image datasets; ROBOT must stay where it is) instead of a copy.",
+            metavar="",
+        ),
+    ] = False,
     robot_phases: RobotPhases = None,
 ) -> None:
     """Build retimed action chunks for behaviour cloning.
@@ -241,6 +250,7 @@ def retime(
         robot_phases_path=robot_phases,
         precise_factor=precise_factor,
         casual_factor=casual_factor,
+        link=link,
         progress=True,
     )
     typer.echo(

@@ -92,7 +92,49 @@ def open_robot_file(path: str | Path) -> h5py.File:
     if not isinstance(f.get("data", getlink=False), h5py.Group):
         f.close()
         raise InputError(path, "", "no /data group; expected /data/<demo>/actions per episode")
+    try:
+        check_links(f, path)
+    except InputError:
+        f.close()
+        raise
     return f
+
+
+LINKED_GROUPS = ("obs", "next_obs")
+"""Groups of an episode whose datasets ``retime --link`` stores as external links."""
+
+
+def check_links(f: h5py.File, path: Path) -> None:
+    """Fail clearly when a file from ``retime --link`` points at a source that has moved.
+
+    Checks the external links of the first episode (``retime --link`` links every
+    episode to the same source file).
+
+    Raises:
+        InputError: naming the linked source that is missing.
+    """
+    data = f["data"]
+    first = next(iter(episode_names(data)), None)
+    if first is None:
+        return
+    for gname in LINKED_GROUPS:
+        grp = data[first].get(gname)
+        if not isinstance(grp, h5py.Group):
+            continue
+        for key in grp:
+            link = grp.get(key, getlink=True)
+            if isinstance(link, h5py.ExternalLink):
+                src = Path(link.filename)
+                if not src.is_absolute():
+                    src = path.parent / src
+                if not src.is_file():
+                    raise InputError(
+                        path,
+                        f"episode {first!r} {gname}/{key}",
+                        f"is a link (retime --link) to {link.filename}, which is missing; move "
+                        "the source back or retime again",
+                    )
+                return
 
 
 def episode_names(data: h5py.Group) -> list[str]:

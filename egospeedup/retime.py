@@ -212,6 +212,7 @@ def retime_file(
     robot_phases_path: str | Path | None = None,
     precise_factor: int = 2,
     casual_factor: int = 4,
+    link: bool = False,
     progress: bool = False,
 ) -> RetimeSummary:
     """Retime every episode of a robot file and write the result to ``out_path``.
@@ -225,7 +226,11 @@ def retime_file(
     (EgoSpeedUp, per phase), ``factor`` (Global F x) or ``labels_path`` (DemoSpeedup's
     precise/casual labels, :func:`demospeedup_indices` with ``precise_factor`` and
     ``casual_factor``) is given. With a tempo table made from ``--robot-phases``, the
-    table's own start/end columns give the boundaries.
+    table's own start/end columns give the boundaries. ``link=True`` writes a small file
+    instead of the copy: everything but the episodes' ``obs/`` and ``next_obs/``
+    datasets is copied, those are HDF5 external links to the source (by its absolute
+    path; h5py and robomimic follow them), so retiming a large image dataset costs what a
+    small one does. The source must then stay where it is.
 
     Raises:
         UsageError: bad option combination, horizon < 1, factor < 1, output = an input,
@@ -308,6 +313,7 @@ def retime_file(
         "tempo_table": str(tempo_path) if tempo_path else None,
         "robot_phases": str(robot_phases_path) if robot_phases_path else None,
         "labels": str(labels_path) if labels_path else None,
+        "link": link,
         "precise_factor": precise_factor if labels else None,
         "casual_factor": casual_factor if labels else None,
     }
@@ -338,7 +344,10 @@ def retime_file(
         # A byte copy keeps every object exactly (datasets with their chunking and
         # compression, attributes, robomimic's mask and env_args) at the cost of `cp`;
         # the retimed datasets are then added episode by episode.
-        copy_file(robot_path, tmp)
+        if link:
+            _linked_copy(robot_path, tmp)
+        else:
+            copy_file(robot_path, tmp)
         with h5py.File(tmp, "r+") as fout:
             dout = fout["data"]
             for name in tqdm(
@@ -365,6 +374,7 @@ def retime_file(
             dout.attrs["retime_source"] = str(robot_path)
             dout.attrs["retime_tempo_table"] = str(tempo_path) if tempo_path else ""
             dout.attrs["retime_labels"] = str(labels_path) if labels_path else ""
+            dout.attrs["retime_linked_source"] = str(robot_path.resolve()) if link else ""
             dout.attrs["retime_provenance"] = to_json(provenance)
     return RetimeSummary(
         path=out_path,
@@ -388,3 +398,37 @@ def _phases_from_tempo_table(tempo_path: str | Path) -> Path | None:
     except (OSError, UnicodeDecodeError, csv.Error):
         return None  # read_tempo_table reports the problem
     return Path(tempo_path) if {"start", "end"} <= set(header) else None
+
+
+def _linked_copy(src: Path, dst: Path) -> None:
+    """The structure of ``src`` in ``dst``, with the episodes' observation datasets as
+    external links to ``src`` and everything else (actions, states, attributes, masks)
+    copied."""
+    from egospeedup.episodes import LINKED_GROUPS
+
+    target = str(Path(src).resolve())
+    with h5py.File(src, "r") as fi, h5py.File(dst, "w") as fo:
+        for k, v in fi.attrs.items():
+            fo.attrs[k] = v
+        for name, obj in fi.items():
+            if name != "data":
+                fi.copy(obj, fo, name=name)
+        din, dout = fi["data"], fo.create_group("data")
+        for k, v in din.attrs.items():
+            dout.attrs[k] = v
+        for ep, g in din.items():
+            if not isinstance(g, h5py.Group):
+                din.copy(g, dout, name=ep)
+                continue
+            gout = dout.create_group(ep)
+            for k, v in g.attrs.items():
+                gout.attrs[k] = v
+            for name, obj in g.items():
+                if name in LINKED_GROUPS and isinstance(obj, h5py.Group):
+                    sub = gout.create_group(name)
+                    for k, v in obj.attrs.items():
+                        sub.attrs[k] = v
+                    for key in obj:
+                        sub[key] = h5py.ExternalLink(target, f"/data/{ep}/{name}/{key}")
+                else:
+                    g.copy(obj, gout, name=name)

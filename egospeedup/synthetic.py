@@ -11,6 +11,7 @@ Run ``python -m egospeedup.synthetic DIR`` to write ``DIR/robot.h5`` and
 
 from __future__ import annotations
 
+import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -70,7 +71,8 @@ def make_robot_file(
     with_boundaries: bool = True,
     first: int = 0,
 ) -> Path:
-    """Write a synthetic robot file in the robomimic layout.
+    """Write a synthetic robot file in the robomimic layout (``env_args``, ``mask/``,
+    ``obs/`` and ``next_obs/``).
 
     Args:
         path: output HDF5.
@@ -117,7 +119,18 @@ def make_robot_file(
                     chunks=(1, *image_shape),
                     compression=compression,
                 )
+            nxt = g.create_group("next_obs")  # robomimic: obs one step ahead
+            for k, v in obs.items():
+                arr = v[()]
+                nxt.create_dataset(k, data=np.concatenate([arr[1:], arr[-1:]]), chunks=v.chunks)
         data.attrs["total"] = total
+        data.attrs["env_args"] = json.dumps(
+            {"env_name": "synthetic", "type": 0, "env_kwargs": {"seed": seed}}
+        )
+        names = [f"demo_{first + e}".encode() for e in range(episodes)]
+        n_val = max(1, episodes // 10) if episodes > 1 else 0
+        f.create_dataset("mask/train", data=np.array(names[n_val:], dtype="S"))
+        f.create_dataset("mask/valid", data=np.array(names[:n_val], dtype="S"))
     return path
 
 

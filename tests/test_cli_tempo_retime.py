@@ -231,3 +231,36 @@ def test_help_reads_and_light_imports(tmp_path, robot_file, human_file):
             [sys.executable, "-m", "egospeedup", *args, "--help"], capture_output=True, text=True
         )
         assert res.returncode == 0 and "Usage" in res.stdout
+
+
+def test_retime_link_writes_links_and_reports_a_moved_source(tmp_path, human_file, cli):
+    src = make_robot_file(tmp_path / "big.h5", episodes=3, seed=1, image_shape=(32, 32, 3))
+    rc, _, err = cli("tempo", src, human_file, "-o", tmp_path / "t.csv")
+    assert rc == 0, err
+    rc, _, err = cli(
+        "retime", src, "--tempo", tmp_path / "t.csv", "-o", tmp_path / "l.h5", "--link"
+    )
+    assert rc == 0, err
+    rc, _, err = cli("retime", src, "--tempo", tmp_path / "t.csv", "-o", tmp_path / "c.h5")
+    assert rc == 0, err
+    assert (tmp_path / "l.h5").stat().st_size < (tmp_path / "c.h5").stat().st_size / 4
+    with h5py.File(tmp_path / "l.h5") as fl, h5py.File(tmp_path / "c.h5") as fc:
+        g = fl["data/demo_1"]
+        assert isinstance(g["obs"].get("agentview_image", getlink=True), h5py.ExternalLink)
+        for key in ("obs/agentview_image", "next_obs/joint_pos", "action_chunks", "actions"):
+            np.testing.assert_array_equal(g[key][()], fc["data/demo_1"][key][()])
+        assert [x for x in fl["mask/train"][()]] == [x for x in fc["mask/train"][()]]
+        assert fl["data"].attrs["env_args"] == fc["data"].attrs["env_args"]
+    src.rename(tmp_path / "moved.h5")
+    rc, _, err = cli("eval", "--task", "block", "--replay", tmp_path / "l.h5", "-o", tmp_path / "e")
+    assert rc == 1 and "is a link (retime --link)" in err and "big.h5, which is missing" in err
+
+
+def test_example_data_has_the_robomimic_layout():
+    with h5py.File("data/example/robot.h5") as f:
+        d = f["data"]
+        assert json.loads(d.attrs["env_args"])["env_name"] == "synthetic"
+        names = sorted(x.decode() for x in [*f["mask/train"][()], *f["mask/valid"][()]])
+        assert names == sorted(d)
+        g = d["demo_0"]
+        np.testing.assert_array_equal(g["next_obs/joint_pos"][:-1], g["obs/joint_pos"][1:])
