@@ -89,8 +89,8 @@ sweep: install
 	$(PY) bench/tempo_sweep.py
 
 data: install
-	$(BIN)/egospeedup collect --task block --robot-demos 80 --human-demos 40 --seed 0 --workers 2 -o data/block
-	$(BIN)/egospeedup collect --task rope --robot-demos 80 --human-demos 40 --seed 0 --workers 2 -o data/rope
+	$(BIN)/egospeedup collect --task block --robot-demos 80 --human-demos 40 --seed 0 --workers 2 -o data/block --overwrite
+	$(BIN)/egospeedup collect --task rope --robot-demos 80 --human-demos 40 --seed 0 --workers 2 -o data/rope --overwrite
 
 example-data: install
 	$(PY) -m egospeedup.synthetic data/example

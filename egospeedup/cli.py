@@ -416,6 +416,12 @@ def collect(
             min=1, max=64, help="Processes recording in parallel (same files for any number)."
         ),
     ] = 1,
+    overwrite: Annotated[
+        bool,
+        typer.Option(
+            "--overwrite", help="Replace robot.h5 and human.csv already in OUTPUT.", metavar=""
+        ),
+    ] = False,
 ) -> None:
     """Record robot (teleoperation-like, 10 Hz) and human (20 Hz) demonstrations in the simulation.
 
@@ -427,7 +433,14 @@ def collect(
     from egospeedup.sim.collect import collect as run_collect
 
     s = run_collect(
-        task.value, robot_demos, human_demos, seed, output, progress=True, workers=workers
+        task.value,
+        robot_demos,
+        human_demos,
+        seed,
+        output,
+        progress=True,
+        workers=workers,
+        overwrite=overwrite,
     )
     typer.echo(
         f"wrote {s.robot_path} ({s.robot_kept} robot demos, {s.robot_steps} steps; "

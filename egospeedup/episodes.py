@@ -79,6 +79,8 @@ def open_robot_file(path: str | Path) -> h5py.File:
         InputError: missing file, not HDF5, or no ``/data`` group.
     """
     path = Path(path)
+    if path.is_dir():
+        raise InputError(path, "", "is a folder; expected a robot HDF5 file with a /data group")
     if not path.is_file():
         raise InputError(path, "", "no such file; expected a robot HDF5 file with a /data group")
     if not h5py.is_hdf5(path):

@@ -80,9 +80,8 @@ def read_phase_table(path: str | Path) -> PhaseTable:
     """
     path = Path(path)
     if not path.is_file():
-        raise InputError(
-            path, "", "no such file; expected a CSV phase table (demo,phase,start,end)"
-        )
+        what = "is a folder" if path.is_dir() else "no such file"
+        raise InputError(path, "", f"{what}; expected a CSV phase table (demo,phase,start,end)")
     try:
         with open(path, newline="", encoding="utf-8-sig") as fh:
             reader = csv.DictReader(fh)

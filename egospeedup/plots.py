@@ -102,6 +102,18 @@ def plot_eval(out_dir: Path, labels: list[str], aggs: list[dict], task: str) -> 
                 textcoords="offset points",
                 xytext=(5, 5),
             )
+    if all(a["mean_time"] is None for a in aggs):
+        ax.text(
+            0.5,
+            0.5,
+            "no trial succeeded:\nno execution time to show",
+            ha="center",
+            va="center",
+            transform=ax.transAxes,
+            fontsize=11,
+            color="grey",
+        )
+        ax.set_xticks([])
     ax.set_xlabel("mean successful execution time (s)")
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(-5, 105)
@@ -119,8 +131,9 @@ def plot_eval(out_dir: Path, labels: list[str], aggs: list[dict], task: str) -> 
     for i, tot in enumerate(bottom):
         ax.text(i, tot + 0.1, f"{int(tot)}", ha="center", va="bottom")
     ax.set_ylabel(f"failed trials (of {aggs[0]['trials']})")
+    ax.set_ylim(0, max(aggs[0]["trials"], 1) * 1.08)
     ax.set_title(f"{task}: failures by phase")
-    ax.legend()
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)  # never over the bars
     fig.tight_layout()
     save_figure(fig, out_dir / "failures.png", dpi=110)
 

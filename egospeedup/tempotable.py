@@ -240,9 +240,8 @@ def read_tempo_table(path: str | Path, index: RobotIndex) -> dict[str, NDArray[n
     """
     path = Path(path)
     if not path.is_file():
-        raise InputError(
-            path, "", "no such file; expected a tempo table CSV (demo,phase,tempo,...)"
-        )
+        what = "is a folder" if path.is_dir() else "no such file"
+        raise InputError(path, "", f"{what}; expected a tempo table CSV (demo,phase,tempo,...)")
     num_phases = index.num_phases
     if num_phases is None:
         raise InputError(index.path, "", "episodes have no phase boundaries; needed with --tempo")

@@ -217,3 +217,19 @@ def test_unwritable_output_folder(tmp_path, cli, robot_file):
     blocker.write_text("x")
     rc, _, err = cli("retime", robot_file, "--factor", 2, "-o", blocker / "sub" / "o.h5")
     assert rc == 1 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_messages_name_what_is_wrong(tmp_path, cli, robot_file, human_file):
+    """A folder as an input file, a file as a run folder, collect into a used folder."""
+    rc, _, err = cli("tempo", tmp_path, human_file, "-o", tmp_path / "t.csv")
+    assert rc == 1 and "is a folder; expected a robot HDF5 file" in err
+    rc, _, err = cli("tempo", robot_file, tmp_path, "-o", tmp_path / "t.csv")
+    assert rc == 1 and "is a folder; expected a CSV phase table" in err
+    (tmp_path / "afile").write_text("x")
+    rc, _, err = cli("train", robot_file, "-o", tmp_path / "afile" / "run", "--steps", 1)
+    assert rc == 2 and "is a file; a run goes into a folder" in err
+    (tmp_path / "used").mkdir()
+    (tmp_path / "used" / "robot.h5").write_text("x")
+    rc, _, err = cli("collect", "--task", "block", "-o", tmp_path / "used", "--robot-demos", 1)
+    assert rc == 2 and "already holds robot.h5" in err and "--overwrite" in err
+    assert (tmp_path / "used" / "robot.h5").read_text() == "x"

@@ -295,6 +295,10 @@ def _check_specs(specs: list[MemberSpec], resume: bool) -> list[MemberSpec]:
     """Validate a group once: shared schedule, distinct run folders, resume rules."""
     if not specs:
         raise UsageError("nothing to train")
+    for s in specs:
+        for p in (s.run_dir, *s.run_dir.parents):
+            if p.is_file():
+                raise UsageError(f"-o {p} is a file; a run goes into a folder")
     first = specs[0].cfg
     if first.steps < 1 or first.batch_size < 1:
         raise UsageError("--steps and --batch-size must be >= 1")

@@ -150,10 +150,13 @@ def collect(
     out_dir: str | Path,
     progress: bool = False,
     workers: int = 1,
+    overwrite: bool = False,
 ) -> CollectSummary:
     """Record ``robot_demos`` robot and ``human_demos`` human demonstrations of ``task``.
 
     ``workers`` processes run attempts in parallel; the files are the same for any number.
+    An ``out_dir`` that already holds robot.h5 or human.csv is refused (as ``train``
+    refuses a folder holding a run) unless ``overwrite``.
     """
     from concurrent.futures import ProcessPoolExecutor
 
@@ -163,6 +166,16 @@ def collect(
     if not 1 <= workers <= 64:
         raise UsageError(f"--workers must be between 1 and 64, got {workers}")
     out_dir = Path(out_dir)
+    if out_dir.is_file():
+        raise UsageError(
+            f"-o {out_dir} is a file; collect writes robot.h5 and human.csv into a folder"
+        )
+    held = [n for n in ("robot.h5", "human.csv") if (out_dir / n).exists()]
+    if held and not overwrite:
+        raise UsageError(
+            f"{out_dir} already holds {' and '.join(held)}; pass --overwrite to replace them or "
+            "choose another folder"
+        )
     root = np.random.SeedSequence(seed)
     robot_ss, human_ss = root.spawn(2)
     discarded = {
