@@ -109,6 +109,7 @@ def test_retime_copies_everything_and_adds_chunks(tmp_path, human_file, cli):
         tmp_path / "robot.h5", episodes=3, seed=5, image_shape=(8, 8, 3), compression="gzip"
     )
     with h5py.File(src, "a") as f:  # robomimic extras must survive
+        del f["mask"]
         f.create_group("mask").create_dataset("train", data=np.array([b"demo_0", b"demo_1"]))
         f["data"].attrs["env_args"] = json.dumps({"task": "x"})
     before = src.read_bytes()
