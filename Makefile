@@ -8,7 +8,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= out/demo
 
-.PHONY: install test test-slow lint format demo experiment paper example bench sweep data example-data clean
+.PHONY: install test test-slow lint format demo experiment paper example lerobot-example bench sweep data example-data clean
 
 install: $(STAMP)
 
@@ -91,6 +91,14 @@ sweep: install
 data: install
 	$(BIN)/egospeedup collect --task block --robot-demos 80 --human-demos 40 --seed 0 --workers 2 -o data/block --overwrite
 	$(BIN)/egospeedup collect --task rope --robot-demos 80 --human-demos 40 --seed 0 --workers 2 -o data/rope --overwrite
+
+# LeRobot in and out on the bundled example: the retimed example becomes a LeRobot v3.0
+# dataset (resampled by its tempo), which is imported back and segmented.
+lerobot-example: example
+	rm -rf $(OUT)/lerobot && mkdir -p $(OUT)/lerobot
+	$(BIN)/egospeedup export-lerobot $(OUT)/example/retimed.h5 -o $(OUT)/lerobot/example_fast
+	$(BIN)/egospeedup import-lerobot $(OUT)/lerobot/example_fast -o $(OUT)/lerobot/imported.h5
+	$(BIN)/egospeedup segment $(OUT)/lerobot/imported.h5 --onset motion -o $(OUT)/lerobot/phases.csv
 
 example-data: install
 	$(PY) -m egospeedup.synthetic data/example
