@@ -26,12 +26,14 @@ from egospeedup.retime import retime_file
 from egospeedup.tempotable import TempoConfig, estimate_tempo, write_tempo_table
 
 
-def phase_table(path: Path, names: list[str], phase: int, factor: float) -> Path:
+def phase_table(
+    path: Path, names: list[str], phase: int, factor: float, num_phases: int = 4
+) -> Path:
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(["demo", "phase", "tempo"])
         for n in names:
-            for p in range(4):
+            for p in range(num_phases):
                 w.writerow([n, p, factor if p == phase else 1.0])
     return path
 
@@ -49,22 +51,14 @@ def main() -> None:
         settings: list[tuple[str, dict]] = [
             (f"uniform {f:g}x", {"factor": f}) for f in args.uniform
         ]
+        index = read_robot_index(robot)
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)
-            for p, ph in enumerate(read_robot_index(robot).phase_names):
-                settings.append(
-                    (
-                        f"{ph} alone {args.phase_factor:g}x",
-                        {
-                            "tempo_path": phase_table(
-                                tmp / f"p{p}.csv",
-                                read_robot_index(robot).names,
-                                p,
-                                args.phase_factor,
-                            )
-                        },
-                    )
+            for p, ph in enumerate(index.phase_names):
+                table = phase_table(
+                    tmp / f"p{p}.csv", index.names, p, args.phase_factor, len(index.phase_names)
                 )
+                settings.append((f"{ph} alone {args.phase_factor:g}x", {"tempo_path": table}))
             res = estimate_tempo(robot, ROOT / "data" / task / "human.csv", TempoConfig())
             write_tempo_table(tmp / "ego.csv", res)
             settings.append(("EgoSpeedUp (human tempo)", {"tempo_path": tmp / "ego.csv"}))

@@ -25,6 +25,7 @@ from egospeedup.eval.report import eval_table
 from egospeedup.eval.stats import ClosedLoopTrial, aggregate, paired_t_test, summarize
 from egospeedup.provenance import file_record, run_record, to_json
 from egospeedup.retime import interpolate_actions
+from egospeedup.sim import constants as C
 
 __all__ = ["ClosedLoopTrial", "aggregate", "evaluate_runs", "paired_t_test", "replay_file"]
 
@@ -46,10 +47,8 @@ class TrialRecord:
 
 def _check_replay_file(path: Path, task: str) -> list[str]:
     from egospeedup.sim import constants as C
-    from egospeedup.sim.tasks import TASKS
 
-    if task not in TASKS:
-        raise UsageError(f"unknown task {task!r}; expected one of {', '.join(TASKS)}")
+    C.check_task(task)
     index = read_robot_index(path, require_boundaries=False)
     if index.episodes[0].action_dim != C.ACTION_DIM:
         raise InputError(
@@ -426,10 +425,9 @@ def evaluate_runs(
         ensure_offscreen_gl()  # before MuJoCo is imported, here and in the workers
     from egospeedup.display import progress_bar
     from egospeedup.sim.env import UR5eEnv
-    from egospeedup.sim.tasks import TASKS, eval_configs
+    from egospeedup.sim.tasks import eval_configs
 
-    if task not in TASKS:
-        raise UsageError(f"unknown task {task!r}; expected one of {', '.join(TASKS)}")
+    C.check_task(task)
     if trials < 1:
         raise UsageError(f"--trials must be >= 1, got {trials}")
     if workers < 1:

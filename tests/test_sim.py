@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from egospeedup.errors import UsageError
 from egospeedup.sim import constants as C
 from egospeedup.sim.demos import HUMAN, HandEnv, min_jerk, run_human_demo, run_robot_demo
 from egospeedup.sim.env import UR5eEnv
@@ -163,7 +164,7 @@ def test_eval_configs_are_fixed_and_distinct_from_demos():
         np.random.default_rng(np.random.SeedSequence(0).spawn(2)[0].spawn(1)[0])
     )
     assert demo_cfg not in a
-    with pytest.raises(KeyError, match="block, rope"):
+    with pytest.raises(UsageError, match="block, rope"):
         make_task("cube")
 
 

@@ -43,8 +43,7 @@ class CollectSummary:
 
 
 def _check_counts(task: str, robot_demos: int, human_demos: int, seed: int) -> None:
-    if task not in TASKS:
-        raise UsageError(f"unknown task {task!r}; expected one of {', '.join(TASKS)}")
+    C.check_task(task)
     if not 1 <= robot_demos <= 10_000:
         raise UsageError(f"--robot-demos must be between 1 and 10000, got {robot_demos}")
     if not 1 <= human_demos <= 10_000:

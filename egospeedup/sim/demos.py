@@ -302,7 +302,7 @@ class HandEnv:
         d.qpos[qa : qa + 3] = d.mocap_pos[self.mocap]
         d.qpos[qa + 3 : qa + 7] = d.mocap_quat[self.mocap]
         mujoco.mj_forward(m, d)
-        for _ in range(int(0.3 / self.sim_dt)):
+        for _ in range(int(C.OBJECT_SETTLE_S / self.sim_dt)):
             mujoco.mj_step(m, d)
         d.time = 0.0
 

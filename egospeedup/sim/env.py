@@ -11,8 +11,6 @@ the Hand-E's maximum speed toward the commanded opening; grip force is limited.
 
 from __future__ import annotations
 
-from typing import Protocol
-
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
@@ -21,17 +19,6 @@ from egospeedup.sim import constants as C
 from egospeedup.sim.scene import build_model
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
-
-
-class Task(Protocol):
-    """What a task provides to the environment (see :mod:`egospeedup.sim.tasks`)."""
-
-    name: str
-
-    def add_objects(self, spec: mujoco.MjSpec) -> None: ...
-    def bind(self, model: mujoco.MjModel) -> None: ...
-    def apply_config(self, model: mujoco.MjModel, data: mujoco.MjData, config: dict) -> None: ...
-    def object_obs(self, data: mujoco.MjData) -> dict[str, NDArray]: ...
 
 
 class UR5eEnv:
@@ -62,7 +49,6 @@ class UR5eEnv:
         self.tcp_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, C.TCP_SITE)
         self._ramp = (np.arange(1, self.n_substeps + 1) / self.n_substeps)[:, None]
         task.bind(m)
-        self.time_steps = 0
 
     # ----------------------------------------------------------------- state
     def reset(self, config: dict, arm_qpos: NDArray | None = None) -> dict[str, NDArray]:
@@ -73,15 +59,14 @@ class UR5eEnv:
         d.qpos[self.arm_qpos] = q
         d.qpos[self.finger_qpos] = C.GRIPPER_STROKE / 2
         self.task.apply_config(m, d, config)
-        d.ctrl[:6] = q
-        d.ctrl[6:12] = 0.0
-        d.ctrl[12:14] = C.GRIPPER_STROKE / 2
+        d.ctrl[C.CTRL_ARM] = q
+        d.ctrl[C.CTRL_ARM_VEL] = 0.0
+        d.ctrl[C.CTRL_FINGERS] = C.GRIPPER_STROKE / 2
         mujoco.mj_forward(m, d)
         # let objects settle on the table with the arm holding still
-        for _ in range(int(0.3 / self.sim_dt)):
+        for _ in range(int(C.OBJECT_SETTLE_S / self.sim_dt)):
             mujoco.mj_step(m, d)
         d.time = 0.0
-        self.time_steps = 0
         return self.observe()
 
     def start_qpos(self, config: dict) -> NDArray[np.float64]:
@@ -112,7 +97,6 @@ class UR5eEnv:
             )
         mujoco.mj_setState(self.model, self.data, state, STATE_SPEC)
         mujoco.mj_forward(self.model, self.data)
-        self.time_steps = 0
         return self.observe()
 
     # ------------------------------------------------------------------ step
@@ -120,27 +104,26 @@ class UR5eEnv:
         """Apply one action for one control period (``n_substeps`` physics steps)."""
         a = np.asarray(action, dtype=np.float64)
         m, d = self.model, self.data
-        q0 = d.ctrl[:6].copy()
-        delta = a[:6] - q0
+        q0 = d.ctrl[C.CTRL_ARM].copy()
+        delta = a[C.ARM_ACTION] - q0
         cap = C.JOINT_SPEED_LIMIT * self.ctrl_dt
         biggest = np.abs(delta).max()
         if biggest > cap:
             delta *= cap / biggest
-        f0 = d.ctrl[12:14].copy()
-        grip = float(np.clip(a[6], 0.0, 1.0))
+        f0 = d.ctrl[C.CTRL_FINGERS].copy()
+        grip = float(np.clip(a[C.GRIPPER_ACTION], 0.0, 1.0))
         f_target = (1.0 - grip) * C.GRIPPER_STROKE / 2
         fcap = C.GRIPPER_SPEED * self.ctrl_dt
         fdelta = np.clip(f_target - f0, -fcap, fcap)
         q_sched = q0 + self._ramp * delta
         f_sched = f0 + self._ramp * fdelta
-        d.ctrl[6:12] = delta / self.ctrl_dt
+        d.ctrl[C.CTRL_ARM_VEL] = delta / self.ctrl_dt
         ctrl = d.ctrl
         step = mujoco.mj_step
         for k in range(self.n_substeps):
-            ctrl[:6] = q_sched[k]
-            ctrl[12:14] = f_sched[k]
+            ctrl[C.CTRL_ARM] = q_sched[k]
+            ctrl[C.CTRL_FINGERS] = f_sched[k]
             step(m, d)
-        self.time_steps += 1
         return self.observe()
 
     # --------------------------------------------------------------- observe
@@ -158,9 +141,6 @@ class UR5eEnv:
         obs.update(self.task.object_obs(d))
         obs.update(self.task.relative_obs(d, tcp))
         return obs
-
-    def tcp_pos(self) -> NDArray[np.float64]:
-        return self.data.site_xpos[self.tcp_site].copy()
 
     def arm_qpos_now(self) -> NDArray[np.float64]:
         return self.data.qpos[self.arm_qpos].copy()

@@ -451,7 +451,5 @@ def eval_configs(task: str, n: int) -> list[dict]:
 
 
 def make_task(name: str):
-    """A task by name; raises KeyError listing the valid names."""
-    if name not in TASKS:
-        raise KeyError(f"unknown task {name!r}; expected one of {', '.join(TASKS)}")
-    return TASKS[name]()
+    """A task by name; raises UsageError listing the valid names."""
+    return TASKS[C.check_task(name)]()
