@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from egospeedup.synthetic import make_human_table, make_robot_file
-from tests.conftest import tiny_robot, write_csv
+from tests.helpers import tiny_robot, write_csv
 
 GOOD_HUMAN = "demo,phase,start,end\nh0,0,0,5\nh0,1,5,9\nh1,0,2,6\nh1,1,6,12"
 

@@ -134,11 +134,14 @@ def test_egospeedup_tempo_replays_faster(collected, tmp_path, cli):
         (["collect", "--task", "cube", "-o", "{tmp}/x"], "'cube' is not one of"),
         (["collect", "--task", "block", "--robot-demos", "0", "-o", "{tmp}/x"], "--robot-demos"),
         (["collect", "--task", "block", "--seed", "-1", "-o", "{tmp}/x"], "--seed"),
-        (["eval", "--task", "rope", "--replay", "{raw}"], "no 'action_chunks'"),
-        (["eval", "--task", "rope", "--replay", "{bad_dim}"], "the UR5e takes 7"),
-        (["eval", "--task", "block", "--replay", "{nominal}"], "another task"),
-        (["eval", "--task", "rope"], "--replay"),
-        (["eval", "--task", "rope", "--replay", "{tmp}/missing.h5"], "no such file"),
+        (["eval", "--task", "rope", "--replay", "{raw}", "-o", "{tmp}/x"], "no 'action_chunks'"),
+        (["eval", "--task", "rope", "--replay", "{bad_dim}", "-o", "{tmp}/x"], "the UR5e takes 7"),
+        (["eval", "--task", "block", "--replay", "{nominal}", "-o", "{tmp}/x"], "another task"),
+        (["eval", "--task", "rope", "-o", "{tmp}/x"], "--replay"),
+        (
+            ["eval", "--task", "rope", "--replay", "{tmp}/missing.h5", "-o", "{tmp}/x"],
+            "no such file",
+        ),
     ],
 )
 def test_bad_input(collected, tmp_path, cli, args, match):
@@ -163,7 +166,7 @@ def test_bad_input(collected, tmp_path, cli, args, match):
     rc, _, err = cli(*argv)
     assert rc != 0 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert match in err, err
-    assert not (tmp_path / "x").exists()
+    assert not (tmp_path / "x").exists()  # every case names -o {tmp}/x: nothing written
 
 
 def test_collect_gives_the_same_files_for_any_number_of_workers(tmp_path):

@@ -8,7 +8,7 @@ import pytest
 from egospeedup.episodes import read_robot_index
 from egospeedup.errors import InputError
 from egospeedup.phases import read_phase_table
-from tests.conftest import tiny_robot, write_csv
+from tests.helpers import tiny_robot, write_csv
 
 
 def test_natural_episode_order_and_defaults(tmp_path):

@@ -7,7 +7,7 @@ import pytest
 
 from egospeedup.errors import InputError
 from egospeedup.phases import natural_key, read_phase_table, write_phase_table
-from tests.conftest import write_csv
+from tests.helpers import write_csv
 
 
 def test_read_by_index_any_row_order_and_offset_start(tmp_path):

@@ -187,7 +187,8 @@ def test_cameras_render_offscreen(monkeypatch):
         [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120
     )
     if res.returncode != 0:
-        pytest.skip(
-            f"no offscreen GL here: {res.stderr.strip().splitlines()[-1] if res.stderr.strip() else res.returncode}"
-        )
+        last = res.stderr.strip().splitlines()[-1] if res.stderr.strip() else str(res.returncode)
+        if not any(w in res.stderr for w in ("EGL", "OSMesa", "GL context", "gladLoadGL", "libGL")):
+            pytest.fail(f"rendering failed for another reason than a missing GL context: {last}")
+        pytest.skip(f"no offscreen GL here: {last}")
     assert float(res.stdout.split("STD")[1]) > 1.0  # a real picture, not a blank frame
