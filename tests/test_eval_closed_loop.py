@@ -74,8 +74,13 @@ def test_eval_report_fields_and_reproducibility(tiny_run, cli):
         rep["runs"][0]
     )
     assert rep["runs"][0]["trials"] == 2 and "timed_out" in t
-    for f in ("table.md", "success_time.png", "failures.png"):
-        assert (out / f).exists()
+    for f in ("success_time.png", "failures.png"):
+        assert (out / f).stat().st_size > 0
+    md = (out / "table.md").read_text().splitlines()
+    row = next(r for r in md if r.startswith("| ") and not r.startswith(("| run ", "| ---")))
+    a = rep["runs"][0]
+    assert row.split(" | ")[1].startswith(f"{a['successes']}/{a['trials']} (")  # the same numbers
+    assert md[2].startswith("| run | succ. | mean (s) | med. (s) | speedup |")
     again = evaluate_runs([tiny_run / "run"], "block", trials=1, seeds=[0, 1])
     strip = lambda ts: [
         {k: v for k, v in x.items() if not k.endswith("_s") and k != "run"} for x in ts

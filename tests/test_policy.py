@@ -123,7 +123,15 @@ def test_resume_equals_uninterrupted(tmp_path):
     b = torch.load(tmp_path / "split" / "checkpoint.pt", weights_only=True)
     for k in a["ema"]:
         torch.testing.assert_close(a["ema"][k], b["ema"][k], rtol=0, atol=0)
-    assert (tmp_path / "full" / "train_log.csv").read_text().splitlines()[1:] != []
+    assert torch.equal(a["generator"], b["generator"]) and a["step"] == b["step"] == 40
+    # the same split and the same logged losses, row for row (samples/s aside)
+    ca = json.loads((tmp_path / "full" / "config.json").read_text())["model"]
+    cb = json.loads((tmp_path / "split" / "config.json").read_text())["model"]
+    assert (ca["train_samples"], ca["valid_samples"]) == (cb["train_samples"], cb["valid_samples"])
+    rows = lambda run: [
+        r.split(",")[:4] for r in (tmp_path / run / "train_log.csv").read_text().splitlines()
+    ]
+    assert rows("full") == rows("split") and len(rows("full")) == 1 + 4
 
 
 def test_plain_robot_file_uses_nominal_chunks(tmp_path):

@@ -27,7 +27,7 @@ def test_mean_of_ratios_is_not_ratio_of_means():
     v, r_bar = eq.target_tempo([[12]], [[2], [6]])
     assert r_bar[0, 0] == pytest.approx(4.0)
     assert v[0, 0] == pytest.approx(4.0)
-    assert 12 / np.mean([2, 6]) == pytest.approx(3.0)
+    assert r_bar[0, 0] != pytest.approx(12 / np.mean([2, 6]))  # not the ratio of mean lengths
 
 
 def test_median_aggregation():
