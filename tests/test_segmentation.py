@@ -6,8 +6,8 @@ import h5py
 import numpy as np
 import pytest
 
-from egospeedup.phases import SegmentationError, object_points, read_phase_table, segment_events
-from egospeedup.segment import segment_file
+from egospeedup.phases import read_phase_table
+from egospeedup.segment import SegmentationError, object_points, segment_events, segment_file
 
 
 def signals(T=20, close=5, lift=9, open_=15):
@@ -85,7 +85,7 @@ def test_segment_file_and_cli(tmp_path, cli):
 
 
 def test_signal_onset_by_hand():
-    from egospeedup.phases import signal_onset
+    from egospeedup.segment import signal_onset
 
     # arm state: still until step 6, then moving; close at 3, open at 12
     arm = np.zeros((15, 2))

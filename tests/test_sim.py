@@ -90,7 +90,7 @@ def test_rope_held_but_not_dragged_fails_straightening():
     env = UR5eEnv("rope")
     rng = np.random.default_rng(3)
     ep = run_robot_demo(env, env.task.sample_config(rng), rng)
-    from egospeedup.phases import object_points, segment_events
+    from egospeedup.segment import object_points, segment_events
 
     b = segment_events(ep.actions[:, 6], object_points("rope_keypoints", ep.obs["rope_keypoints"]))
     env.set_state(ep.states[0])

@@ -20,7 +20,8 @@ import numpy as np
 from egospeedup import __version__
 from egospeedup.atomic import atomic_output
 from egospeedup.errors import UsageError
-from egospeedup.phases import SegmentationError, object_points, segment_events, write_phase_table
+from egospeedup.phases import write_phase_table
+from egospeedup.segment import SegmentationError, object_points, segment_events
 from egospeedup.sim import constants as C
 from egospeedup.sim.demos import HandEnv, run_human_demo, run_robot_demo
 from egospeedup.sim.env import UR5eEnv
