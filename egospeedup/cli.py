@@ -109,7 +109,7 @@ def tempo(
         int | None,
         typer.Option(
             min=1,
-            help="Use M human references drawn at random with --seed.  [default: all]",
+            help="Use M human references drawn at random with --seed.  \\[default: all]",
             show_default=False,
         ),
     ] = None,
@@ -131,7 +131,12 @@ def tempo(
             help="Also draw the tempo profile of a few episodes (PNG).", show_default=False
         ),
     ] = None,
-    plot_episodes: Annotated[int, typer.Option(min=1, help="Episodes in the --plot figure.")] = 4,
+    plot_episodes: Annotated[
+        int | None,
+        typer.Option(
+            min=1, help="Episodes in the --plot figure.  \\[default: 4]", show_default=False
+        ),
+    ] = None,
 ) -> None:
     """Estimate phase-wise target tempo factors from human demonstrations.
 
@@ -151,6 +156,8 @@ def tempo(
         write_tempo_table,
     )
 
+    if plot_episodes is not None and plot is None:
+        raise UsageError("--plot-episodes applies only with --plot")
     inputs = [robot, human, robot_phases]
     check_output_path(output, inputs)
     check_output_path(output.with_name(output.name + ".json"), inputs)
@@ -171,7 +178,7 @@ def tempo(
     if plot is not None:
         from egospeedup.plots import plot_tempo_profile
 
-        plot_tempo_profile(plot, result, plot_episodes)
+        plot_tempo_profile(plot, result, plot_episodes or 4)
         typer.echo(f"wrote {plot}")
 
 
@@ -334,7 +341,7 @@ def segment(
     object_key: Annotated[
         str | None,
         typer.Option(
-            help="Observation with the object state.  [default: the first obs/*_poses or obs/*_keypoints]",
+            help="Observation with the object state.  \\[default: the first obs/*_poses or obs/*_keypoints]",
             show_default=False,
         ),
     ] = None,
@@ -350,7 +357,7 @@ def segment(
             "--gripper",
             "--gripper-index",
             help="Gripper channel of the actions: an index or a recorded feature name such as "
-            "gripper.pos.  [default: the last]",
+            "gripper.pos.  \\[default: the last]",
             show_default=False,
         ),
     ] = None,
@@ -490,7 +497,7 @@ def train(
         typer.Option(
             min=0,
             help="Seed of the split, initialisation, batches and noise; repeat it to train one "
-            "policy per seed in one process (OUTPUT/seed<k>/).  [default: 0]",
+            "policy per seed in one process (OUTPUT/seed<k>/).  \\[default: 0]",
             show_default=False,
         ),
     ] = None,
@@ -499,7 +506,7 @@ def train(
         list[str] | None,
         typer.Option(
             "--obs-keys",
-            help="Observation keys (repeat the option).  [default: all 1-D-per-step obs]",
+            help="Observation keys (repeat the option).  \\[default: all 1-D-per-step obs]",
             show_default=False,
         ),
     ] = None,
@@ -550,7 +557,7 @@ def train(
         typer.Option(
             min=1,
             help="Chunk length H for plain robot files (a retimed file's chunks fix it); "
-            "DemoSpeedup's proxy uses 32.  [default: 16]",
+            "DemoSpeedup's proxy uses 32.  \\[default: 16]",
             show_default=False,
         ),
     ] = None,
@@ -667,7 +674,7 @@ def eval_(
         list[int] | None,
         typer.Option(
             "--seeds",
-            help="Policy sampling seeds (repeat the option).  [default: 0]",
+            help="Policy sampling seeds (repeat the option).  \\[default: 0]",
             show_default=False,
         ),
     ] = None,
@@ -681,7 +688,9 @@ def eval_(
     flow_steps: Annotated[
         int | None,
         typer.Option(
-            min=1, help="Euler steps of the sampler.  [default: the run's, 10]", show_default=False
+            min=1,
+            help="Euler steps of the sampler.  \\[default: the run's, 10]",
+            show_default=False,
         ),
     ] = None,
     replay: Annotated[
@@ -695,14 +704,17 @@ def eval_(
         int | None,
         typer.Option(
             min=1,
-            help="With --replay: only the first N episodes.  [default: all]",
+            help="With --replay: only the first N episodes.  \\[default: all]",
             show_default=False,
         ),
     ] = None,
     output: Annotated[
         Path | None,
         typer.Option(
-            "-o", "--output", help="Report folder (eval.json, table.md, plots).", show_default=False
+            "-o",
+            "--output",
+            help="Report folder (eval.json, table.md, plots).  \\[default: out/eval/<task>-<date>-<time>/]",
+            show_default=False,
         ),
     ] = None,
     video: Annotated[
@@ -746,6 +758,8 @@ def eval_(
     from egospeedup.evaluate import evaluate_runs, replay_file
 
     fmt = lambda x: "-" if x is None else f"{x:.2f}"
+    if replay is None and episodes is not None:
+        raise UsageError("--episodes applies only with --replay (policies run --trials)")
     if replay is not None:
         if runs:
             raise UsageError("give either RUN_DIRs or --replay, not both")
@@ -882,7 +896,8 @@ def export_lerobot_(
     task: Annotated[
         str | None,
         typer.Option(
-            help="Task string.  [default: the imported one, else 'egospeedup']", show_default=False
+            help="Task string.  \\[default: the imported one, else 'egospeedup']",
+            show_default=False,
         ),
     ] = None,
 ) -> None:

@@ -389,3 +389,12 @@ def test_cli_trains_seeds_and_files_in_one_process(tmp_path, cli):
     )
     assert rc == 0, err
     assert json.loads((tmp_path / "one" / "config.json").read_text())["train"]["steps"] == 4
+
+
+def test_resume_with_another_data_file_is_a_data_error(tmp_path, cli):
+    a = toy_file(tmp_path / "a.h5", episodes=3, T=12)
+    b = toy_file(tmp_path / "b.h5", episodes=3, T=12, seed=2)
+    common = ["--steps", 2, "--batch-size", 8, "--backbone", "mlp", "--threads", 1]
+    assert cli("train", a, "-o", tmp_path / "run", *common)[0] == 0
+    rc, _, err = cli("train", b, "-o", tmp_path / "run", "--resume", *common[:1], 4, *common[2:])
+    assert rc == 1 and "b.h5: is not the file" in err and "a.h5" in err

@@ -485,11 +485,14 @@ def train_group(
         for m, model, ema in zip(members, models, emas):
             ck = m.load()
             if ck["meta"] and RunMeta.from_dict(json.loads(ck["meta"])) != m.meta:
-                raise UsageError(f"{m.spec.data_path} does not match the data of {m.run_dir}")
+                raise InputError(m.spec.data_path, "", f"does not match the data of {m.run_dir}")
             saved = json.loads((m.run_dir / CONFIG).read_text())
             if saved["data"]["sha256"] != m.data_record["sha256"]:
-                raise UsageError(
-                    f"{m.spec.data_path} is not the file {m.run_dir} was trained on (its hash differs)"
+                raise InputError(
+                    m.spec.data_path,
+                    "",
+                    f"is not the file {m.run_dir} was trained on (its hash differs); resume with "
+                    f"{saved['data'].get('path', 'that file')}",
                 )
             model.load_state_dict(ck["model"])
             ema.load_state_dict(ck["ema"])
