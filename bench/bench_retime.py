@@ -65,35 +65,39 @@ def main() -> None:
         )
     size_mb = src.stat().st_size / 1e6
     exe = shutil.which("egospeedup", path=str(ROOT / ".venv" / "bin")) or "egospeedup"
-    cp_dst, rt_dst = work / "copy.h5", work / "retimed.h5"
+    cp_dst, rt_dst, ln_dst = work / "copy.h5", work / "retimed.h5", work / "linked.h5"
     cmds = {
         "cp": ["cp", str(src), str(cp_dst)],
         "retime": [exe, "retime", str(src), "--factor", "2", "-o", str(rt_dst)],
+        "retime --link": [exe, "retime", str(src), "--factor", "2", "--link", "-o", str(ln_dst)],
         "startup": [exe, "--version"],
     }
     timed(cmds["cp"])  # warm the page cache
     runs: dict[str, list[tuple[float, float]]] = {k: [] for k in cmds}
     for _ in range(args.repeat):  # alternate, each into a fresh destination
         for key, cmd in cmds.items():
-            cp_dst.unlink(missing_ok=True)
-            rt_dst.unlink(missing_ok=True)
+            for p in (cp_dst, rt_dst, ln_dst):
+                p.unlink(missing_ok=True)
             subprocess.run(["sync"], check=False)
             runs[key].append(timed(cmd, args.durable))
-    cp, rt, start = (sorted(runs[k])[len(runs[k]) // 2] for k in ("cp", "retime", "startup"))
+    cp, rt, ln, start = (
+        sorted(runs[k])[len(runs[k]) // 2] for k in ("cp", "retime", "retime --link", "startup")
+    )
     print(
         f"dataset: {src.name}, {size_mb:.0f} MB, {args.episodes} episodes, compression {args.compression}"
     )
     print(f"{'command':<22}{'seconds':>9}{'MB/s':>9}{'peak RSS MB':>13}")
     print(f"{'cp':<22}{cp[0]:>9.3f}{size_mb / cp[0]:>9.0f}{cp[1]:>13.0f}")
     print(f"{'egospeedup retime':<22}{rt[0]:>9.3f}{size_mb / rt[0]:>9.0f}{rt[1]:>13.0f}")
+    print(f"{'retime --link':<22}{ln[0]:>9.3f}{size_mb / ln[0]:>9.0f}{ln[1]:>13.0f}")
     print(f"{'(startup: --version)':<22}{start[0]:>9.3f}{'':>9}{start[1]:>13.0f}")
     print(
         f"retime / cp = {rt[0] / cp[0]:.2f}x; without the fixed start-up cost "
         f"{(rt[0] - start[0]) / cp[0]:.2f}x (target <= 1.5x); median of {args.repeat}"
         + (", sync included" if args.durable else ", page cache")
     )
-    cp_dst.unlink(missing_ok=True)
-    rt_dst.unlink(missing_ok=True)
+    for p in (cp_dst, rt_dst, ln_dst):
+        p.unlink(missing_ok=True)
 
 
 if __name__ == "__main__":
