@@ -41,6 +41,8 @@ CASUAL_PREFIX_STEPS = 10
 50 Hz are 1 s; at our 10 Hz that second is 10 steps."""
 MIN_CLUSTER_SIZE = 5
 """HDBSCAN's min_cluster_size in the original (its other settings: the package defaults)."""
+RULES = ("any", "mean")
+"""When a cluster is precise: any member's z-entropy < 0 (the original code), or the mean."""
 STD_CLIP = (0.01, 10.0)
 """Clip of the per-dimension action std in the normalisation (a - mean) / (2 std)."""
 
@@ -119,8 +121,8 @@ def label_episode(
     Returns:
         (T,) bool.
     """
-    if rule not in ("any", "mean"):
-        raise UsageError(f"precise rule must be 'any' or 'mean', got {rule!r}")
+    if rule not in RULES:
+        raise UsageError(f"--rule {rule!r}; expected one of {', '.join(RULES)}")
     from sklearn.cluster import HDBSCAN
 
     h = zscore(entropy)
@@ -284,6 +286,8 @@ def entropy_file(
 
     if samples < 1:
         raise UsageError(f"--samples must be >= 1, got {samples}")
+    if rule not in RULES:  # before minutes of sampling, not after
+        raise UsageError(f"--rule {rule!r}; expected one of {', '.join(RULES)}")
     robot_path, out_path = Path(robot_path), Path(out_path)
     check_output_path(out_path, [robot_path])
     if plot_path is not None:

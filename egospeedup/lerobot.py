@@ -70,7 +70,8 @@ class Episode:
 def _info(root: Path) -> dict:
     path = root / "meta" / "info.json"
     if not root.is_dir():
-        raise InputError(root, "", "no such folder; expected a LeRobot dataset (meta/info.json)")
+        what = "is a file" if root.is_file() else "no such folder"
+        raise InputError(root, "", f"{what}; expected a LeRobot dataset folder (meta/info.json)")
     if not path.is_file():
         raise InputError(root, "", "is not a LeRobot dataset: it has no meta/info.json")
     try:

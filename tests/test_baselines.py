@@ -218,6 +218,8 @@ def test_entropy_labels_every_step_and_feeds_retime(tmp_path, cli):
     assert (tmp_path / "again.csv").read_bytes() == first
     rc, _, err = cli("retime", src, "--labels", out, "-o", tmp_path / "ds.h5")
     assert rc == 0, err
+    rc, _, err = cli(*args[:4], tmp_path / "x.csv", "--rule", "majority")
+    assert rc == 2 and "--rule 'majority'; expected one of any, mean" in err
     rc, _, err = cli(*args[:4], tmp_path / "x.csv", "--plot", tmp_path / "l.txt")
     assert rc == 2 and ".png, .svg, .pdf" in err and not (tmp_path / "x.csv").exists()
 

@@ -181,6 +181,9 @@ def test_missing_videos_and_bad_datasets(tmp_path, cli):
     assert rc == 1 and "no meta/info.json" in err
     rc, _, err = cli("import-lerobot", tmp_path / "nope", "-o", tmp_path / "x.h5")
     assert rc == 1 and "no such folder" in err
+    (tmp_path / "f.h5").write_text("x")
+    rc, _, err = cli("import-lerobot", tmp_path / "f.h5", "-o", tmp_path / "x.h5")
+    assert rc == 1 and "is a file; expected a LeRobot dataset folder" in err
     info = json.loads((root / "meta/info.json").read_text())
     (root / "meta/info.json").write_text(json.dumps({**info, "codebase_version": "v9"}))
     rc, _, err = cli("import-lerobot", root, "-o", tmp_path / "x.h5")

@@ -60,6 +60,14 @@ def train_autospeed(m, model, ema, resume: bool, progress: bool, stop_after, n_p
     def targets(rows):  # (B, V, H, A) candidate chunks, normalised
         return torch.einsum("vhn,bna->bvha", M, m.tr.windows(rows))
 
+    def all_candidates(x0, t, obs, cond, Y):
+        """Noisy inputs (B*V, H, A) of every candidate with one noise and one flow time,
+        and the network's velocity on them."""
+        tt = t[:, None, None, None]
+        xt = ((1 - tt) * x0[:, None] + tt * Y).flatten(0, 1)
+        rep = lambda z: z.repeat_interleave(V, dim=0)
+        return xt, rep(t), model(xt, rep(t), rep(obs), rep(cond))
+
     def save() -> None:
         save_checkpoint(
             m.ckpt_path,
@@ -104,18 +112,14 @@ def train_autospeed(m, model, ema, resume: bool, progress: bool, stop_after, n_p
                 cond = model.encode(obs)
                 feat = cond.mean(dim=1)
                 if stage == "s1":  # the mean flow loss over every candidate
-                    xt = (1 - tt[:, None]) * x0[:, None] + tt[:, None] * Y  # (B, V, H, A)
-                    rep = lambda z: z.repeat_interleave(V, dim=0)
-                    pred = model(xt.flatten(0, 1), rep(t), rep(obs), rep(cond))
+                    _, _, pred = all_candidates(x0, t, obs, cond, Y)
                     loss = ((pred - (Y - x0[:, None]).flatten(0, 1)) ** 2).mean()
                 else:
                     with torch.no_grad():
                         v_hat = tempos[head(feat).argmax(1)]
                         if stage == "s2":  # select v* by the weighted prediction error
-                            xt = (1 - tt[:, None]) * x0[:, None] + tt[:, None] * Y
-                            rep = lambda z: z.repeat_interleave(V, dim=0)
-                            pred = model(xt.flatten(0, 1), rep(t), rep(obs), rep(cond))
-                            x1_hat = xt.flatten(0, 1) + (1 - rep(t))[:, None, None] * pred
+                            xt, t_rep, pred = all_candidates(x0, t, obs, cond, Y)
+                            x1_hat = xt + (1 - t_rep)[:, None, None] * pred
                             err = ((x1_hat - Y.flatten(0, 1)) ** 2).mean((1, 2)).view(B, V)
                             idx = AS.select(err, weight, tempos, v_hat, lam)
                         else:  # S3: the candidate the ratio head predicts
