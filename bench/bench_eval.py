@@ -21,8 +21,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from egospeedup.evaluate import evaluate_runs
-from egospeedup.video import ensure_offscreen_gl
+from egospeedup.eval.runner import EvalConfig, evaluate_runs
+from egospeedup.eval.video import ensure_offscreen_gl
 
 
 def main() -> None:
@@ -37,7 +37,7 @@ def main() -> None:
     walls = {}
     for workers in (1, 2):
         t = time.perf_counter()
-        rep = evaluate_runs([args.run], args.task, trials=args.trials, workers=workers)
+        rep = evaluate_runs([args.run], EvalConfig(args.task, trials=args.trials, workers=workers))
         walls[workers] = time.perf_counter() - t
         trials = rep["trials"]
         sim_s = sum(tr["steps"] for tr in trials) * 0.1
@@ -54,9 +54,8 @@ def main() -> None:
     if args.video:
         with tempfile.TemporaryDirectory() as tmp:
             t = time.perf_counter()
-            rep = evaluate_runs(
-                [args.run], args.task, tmp, trials=args.trials, workers=1, video=args.trials
-            )
+            cfg = EvalConfig(args.task, trials=args.trials, workers=1, video=args.trials)
+            rep = evaluate_runs([args.run], cfg, tmp)
             wall = time.perf_counter() - t
             frames = sum(tr["steps"] + 1 + 10 for tr in rep["trials"])
             size = sum(f.stat().st_size for f in (Path(tmp) / "videos").iterdir())

@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from egospeedup.episodes import read_robot_index
-from egospeedup.evaluate import replay_file
+from egospeedup.eval.replay import replay_file
 from egospeedup.retime import retime_file
 from egospeedup.tempotable import TempoConfig, estimate_tempo, write_tempo_table
 

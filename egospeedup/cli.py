@@ -754,68 +754,47 @@ def eval_(
 
     Example: egospeedup eval runs/nominal runs/egospeedup --task block --trials 20 -o report
     """
-    from egospeedup.display import format_table
-    from egospeedup.evaluate import evaluate_runs, replay_file
-
-    fmt = lambda x: "-" if x is None else f"{x:.2f}"
-    if replay is None and episodes is not None:
-        raise UsageError("--episodes applies only with --replay (policies run --trials)")
     if replay is not None:
         if runs:
             raise UsageError("give either RUN_DIRs or --replay, not both")
         if video:
             raise UsageError("--video renders policy trials; it does not apply to --replay")
-        report = replay_file(replay, task.value, output, limit=episodes, progress=True)
-        s = report["summary"]
-        rows = [
-            [
-                replay.name,
-                f"{s['successes']}/{s['trials']} ({100 * s['success_rate']:.0f}%)",
-                fmt(s["mean_time"]),
-                fmt(s["median_time"]),
-                *[str(v) for v in s["failures"].values()],
-            ]
-        ]
-        typer.echo(
-            format_table(
-                ["run", "succ.", "mean (s)", "med. (s)", *s["failures"]],
-                rows,
-                f"{task.value}: open-loop replay",
-            )
-        )
-    else:
-        if not runs:
-            raise UsageError("give one or more RUN_DIRs (or --replay RETIMED.h5)")
-        if output is None:
-            import time
+        from egospeedup.eval.replay import replay_file, replay_table
 
-            output = Path("out") / "eval" / f"{task.value}-{time.strftime('%Y%m%d-%H%M%S')}"
-        report = evaluate_runs(
-            runs,
-            task.value,
-            output,
-            trials=trials,
-            seeds=seeds,
-            workers=workers,
-            action_steps=action_steps,
-            flow_steps=flow_steps,
-            video=video,
-            gripper_hysteresis=gripper_hysteresis,
-            allow_incomplete=allow_incomplete,
-            progress=True,
-        )
-        typer.echo(report["table"])
-    if output is not None:
-        typer.echo(
-            f"wrote {output}/ (eval.json"
-            + ("" if replay is not None else ", table.md, success_time.png, failures.png")
-            + (
-                f", videos/ with {sum(1 for t in report['trials'] if t['video'])} MP4 files"
-                if video
-                else ""
-            )
-            + ")"
-        )
+        report = replay_file(replay, task.value, output, limit=episodes, progress=True)
+        typer.echo(replay_table(report, replay.name))
+        if output is not None:
+            typer.echo(f"wrote {output}/ (eval.json)")
+        return
+    if episodes is not None:
+        raise UsageError("--episodes applies only with --replay (policies run --trials)")
+    if not runs:
+        raise UsageError("give one or more RUN_DIRs (or --replay RETIMED.h5)")
+    from egospeedup.eval.runner import EvalConfig, evaluate_runs
+
+    config = EvalConfig(
+        task.value,
+        trials=trials,
+        seeds=tuple(seeds or (0,)),
+        workers=workers,
+        action_steps=action_steps,
+        flow_steps=flow_steps,
+        video=video,
+        gripper_hysteresis=gripper_hysteresis,
+        allow_incomplete=allow_incomplete,
+    )
+    if output is None:
+        import time
+
+        output = Path("out") / "eval" / f"{task.value}-{time.strftime('%Y%m%d-%H%M%S')}"
+    report = evaluate_runs(runs, config, output, progress=True)
+    typer.echo(report["table"])
+    n_videos = sum(1 for t in report["trials"] if t["video"])
+    typer.echo(
+        f"wrote {output}/ (eval.json, table.md, success_time.png, failures.png"
+        + (f", videos/ with {n_videos} MP4 files" if video else "")
+        + ")"
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:

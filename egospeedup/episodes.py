@@ -67,10 +67,6 @@ class RobotIndex:
         b = self.episodes[0].boundaries
         return None if b is None else len(b) - 1
 
-    def boundaries(self) -> dict[str, NDArray[np.int64]]:
-        """Episode name -> boundaries (every episode must have them)."""
-        return {e.name: e.boundaries for e in self.episodes if e.boundaries is not None}
-
 
 def open_robot_file(path: str | Path) -> h5py.File:
     """Open a robot HDF5 file read-only, checking that it is HDF5 and has ``/data``.

@@ -173,7 +173,8 @@ def test_retime_with_robot_phases_csv(tmp_path, human_file, cli):
     idx = read_robot_index(full)
     from egospeedup.phases import write_phase_table
 
-    phases = write_phase_table(tmp_path / "rp.csv", idx.boundaries(), idx.phase_names)
+    bounds = {e.name: e.boundaries for e in idx.episodes}
+    phases = write_phase_table(tmp_path / "rp.csv", bounds, idx.phase_names)
     rc, _, err = cli("tempo", src, human_file, "-o", tmp_path / "t.csv")
     assert rc == 1 and "--robot-phases" in err
     assert cli("tempo", src, human_file, "-o", tmp_path / "t.csv", "--robot-phases", phases)[0] == 0

@@ -120,7 +120,7 @@ def test_egospeedup_tempo_replays_faster(collected, tmp_path, cli):
     cli("tempo", collected / "robot.h5", collected / "human.csv", "-o", tmp_path / "t.csv")
     cli("retime", collected / "robot.h5", "--tempo", tmp_path / "t.csv", "-o", tmp_path / "ego.h5")
     cli("retime", collected / "robot.h5", "--factor", 1, "-o", tmp_path / "nom.h5")
-    from egospeedup.evaluate import replay_file
+    from egospeedup.eval.replay import replay_file
 
     ego = replay_file(tmp_path / "ego.h5", "rope")["summary"]
     nom = replay_file(tmp_path / "nom.h5", "rope")["summary"]

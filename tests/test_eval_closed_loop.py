@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from egospeedup.evaluate import ClosedLoopTrial, aggregate, evaluate_runs, paired_t_test
+from egospeedup.eval.runner import EvalConfig, evaluate_runs
+from egospeedup.eval.stats import ClosedLoopTrial, aggregate, paired_t_test
 from egospeedup.policy.train import train
 
 
@@ -81,7 +82,7 @@ def test_eval_report_fields_and_reproducibility(tiny_run, cli):
     a = rep["runs"][0]
     assert row.split(" | ")[1].startswith(f"{a['successes']}/{a['trials']} (")  # the same numbers
     assert md[2].startswith("| run | succ. | mean (s) | med. (s) | speedup |")
-    again = evaluate_runs([tiny_run / "run"], "block", trials=1, seeds=[0, 1])
+    again = evaluate_runs([tiny_run / "run"], EvalConfig("block", trials=1, seeds=(0, 1)))
     strip = lambda ts: [
         {k: v for k, v in x.items() if not k.endswith("_s") and k != "run"} for x in ts
     ]
@@ -89,8 +90,8 @@ def test_eval_report_fields_and_reproducibility(tiny_run, cli):
 
 
 def test_workers_do_not_change_results(tiny_run):
-    one = evaluate_runs([tiny_run / "run"], "block", trials=2, workers=1)
-    two = evaluate_runs([tiny_run / "run"], "block", trials=2, workers=2)
+    one = evaluate_runs([tiny_run / "run"], EvalConfig("block", trials=2, workers=1))
+    two = evaluate_runs([tiny_run / "run"], EvalConfig("block", trials=2, workers=2))
     key = lambda r: [
         (t["config"], t["seed"], t["success"], t["time"], t["failure"], t["steps"])
         for t in r["trials"]
@@ -137,7 +138,7 @@ def test_a_folder_of_seed_runs_is_one_pooled_method(tiny_run, tmp_path):
     pooled = tmp_path / "method"
     for k in (0, 1):
         shutil.copytree(tiny_run / "run", pooled / f"seed{k}")
-    rep = evaluate_runs([tiny_run / "run", pooled], "block", trials=2, seeds=[0])
+    rep = evaluate_runs([tiny_run / "run", pooled], EvalConfig("block", trials=2, seeds=(0,)))
     assert [r["label"] for r in rep["runs"]] == ["run", "method"]
     assert rep["runs"][1]["trials"] == 4 and rep["runs"][0]["trials"] == 2
     members = sorted((t["config"], t["member"]) for t in rep["trials"] if t["run"] == "method")
@@ -171,3 +172,41 @@ def test_incomplete_run_is_refused_unless_allowed(tiny_run, tmp_path, cli):
     assert rc == 0 and "warning" in err
     rep = json.loads((tmp_path / "r2" / "eval.json").read_text())
     assert rep["provenance"]["inputs"]["half"]["runs"][0]["trained_steps"] == 5
+
+
+def test_eval_config_validated_once():
+    from egospeedup.errors import UsageError
+
+    c = EvalConfig("rope", trials=3, seeds=[2, 0])
+    assert c.seeds == (2, 0) and c.record(40.0)["seeds"] == [2, 0]
+    assert c.record(40.0)["time_limit_s"] == 40.0 and "confirm_s" in c.record(40.0)
+    assert EvalConfig("block", seeds=()).seeds == (0,)
+    for kw, needle in [
+        ({"trials": 0}, "--trials"),
+        ({"workers": 0}, "--workers"),
+        ({"action_steps": 0}, "--action-steps"),
+        ({"video": -1}, "--video"),
+        ({"flow_steps": 0}, "--flow-steps"),
+        ({"seeds": (1, 1)}, "repeats"),
+        ({"seeds": (-1,)}, "--seeds"),
+    ]:
+        with pytest.raises(UsageError, match=needle):
+            EvalConfig("block", **kw)
+    with pytest.raises(UsageError, match="block"):  # lists the valid tasks
+        EvalConfig("cube")
+
+
+def test_trial_plan_pairs_methods():
+    from pathlib import Path
+
+    from egospeedup.eval.runner import Method, plan_trials
+
+    methods = [Method("a", (Path("a"),)), Method("b", (Path("b0"), Path("b1")))]
+    specs = plan_trials(methods, ["a", "b"], EvalConfig("block", trials=2, seeds=(0, 3)), None)
+    a = [(s.config, s.member, s.seed) for s in specs if s.run == 0]
+    b = [(s.config, s.member, s.seed) for s in specs if s.run == 1]
+    assert a == [(0, 0, 0), (0, 0, 3), (1, 0, 0), (1, 0, 3)]
+    assert len(b) == 8 and set(a) <= set(b)  # member 0 of b pairs with a's trials
+    same = {(s.config, s.seed): s.sampling_seed for s in specs}
+    assert all(s.sampling_seed == same[(s.config, s.seed)] for s in specs)  # same noise
+    assert all(s.video_path is None for s in specs)

@@ -123,7 +123,7 @@ def test_block_tower_knocked_off_is_unstable_placement():
 
 def test_fast_transport_tips_the_tower():
     """The physics, not a rule: replaying a demonstration at 16x its tempo topples the tower."""
-    from egospeedup.evaluate import replay_episode
+    from egospeedup.eval.replay import replay_episode
 
     env = UR5eEnv("block")
     outcomes = []

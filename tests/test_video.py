@@ -35,7 +35,7 @@ import av, numpy as np
 from egospeedup.errors import UsageError
 from egospeedup.sim.env import UR5eEnv
 from egospeedup.sim.tasks import eval_configs
-from egospeedup.video import TrialVideo, HOLD_S, BAND_PX, SUCCESS_RGB
+from egospeedup.eval.video import TrialVideo, HOLD_S, BAND_PX, SUCCESS_RGB
 env = UR5eEnv('block'); env.reset_to(eval_configs('block', 1)[0])
 before = env.get_state().copy()
 try:
@@ -64,10 +64,10 @@ print('N', len(frames), 'STD', frames[0].std(), 'BAND', *band.round().astype(int
 
 def test_video_needs_output_and_not_replay(tiny_run, cli, tmp_path):
     from egospeedup.errors import UsageError
-    from egospeedup.evaluate import evaluate_runs
+    from egospeedup.eval.runner import EvalConfig, evaluate_runs
 
     with pytest.raises(UsageError, match="-o REPORT_DIR"):  # the CLI always has a folder
-        evaluate_runs([tiny_run / "run"], "block", None, video=1)
+        evaluate_runs([tiny_run / "run"], EvalConfig("block", video=1), None)
     rc, _, err = cli("eval", "--replay", tmp_path / "x.h5", "--video", 1, "-o", tmp_path / "r")
     assert rc == 2 and "--replay" in err and not (tmp_path / "r").exists()
     rc, _, err = cli("eval", tiny_run / "run", "--task", "block", "--video", -1)
@@ -100,8 +100,8 @@ def test_eval_video_end_to_end(tiny_run, tmp_path):
         "print(sum(1 for _ in c.decode(video=0)))"
     )
     assert int(check.stdout) == rep["trials"][0]["steps"] + 1 + 10
-    from egospeedup.evaluate import evaluate_runs
+    from egospeedup.eval.runner import EvalConfig, evaluate_runs
 
-    plain = evaluate_runs([tiny_run / "run"], "block", trials=2)
+    plain = evaluate_runs([tiny_run / "run"], EvalConfig("block", trials=2))
     key = lambda r: [(t["success"], t["time"], t["failure"], t["steps"]) for t in r["trials"]]
     assert key(plain) == key(rep)

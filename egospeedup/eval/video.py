@@ -147,3 +147,24 @@ def check_offscreen(model) -> None:
     """
     _import_av()
     _renderer(model, 16, 16).close()
+
+
+def file_label(label: str) -> str:
+    """A method label made safe for a file name."""
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in label).strip(".") or "run"
+
+
+def install_videos(staging: Path, target: Path) -> None:
+    """Replace ``target`` (the previous videos, if any) by the finished ``staging`` folder."""
+    import shutil
+
+    umask = os.umask(0)
+    os.umask(umask)
+    staging.chmod(0o777 & ~umask)  # mkdtemp made it private
+    old = None
+    if target.exists():
+        old = target.with_name(f".{target.name}.old.{os.getpid()}")
+        os.replace(target, old)
+    os.replace(staging, target)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)

@@ -1,0 +1,89 @@
+"""One closed-loop trial: a policy, an environment and a held-out configuration.
+
+The loop is the LeRobot one: ``policy.reset()`` at the trial's start, then at each 10 Hz
+control step ``action = policy.act(obs)`` and ``obs = env.step(action)``; the policy owns
+its normaliser, observation history and action queue. The task's monitor reads success
+and failure from the simulator state only; nothing here knows which method made the
+policy. The trial ends when success has held :data:`CONFIRM_S`, on a NaN, or at the
+task's time limit (a failure in the phase it was in, flagged ``timed_out``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+from egospeedup.eval.stats import ClosedLoopTrial
+
+CONFIRM_S = 0.5
+"""A success must hold this long (simulated seconds) to count; its time is when it began."""
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """What one trial runs: method ``run``, its run directory ``member`` (training seed),
+    the configuration's index and dict, the sampling seed, and an MP4 path to render to
+    (or None). Trials of different methods with equal (config, member, seed) are paired."""
+
+    run: int
+    member: int
+    config: int
+    config_dict: dict
+    seed: int
+    video_path: str | None = None
+
+    @property
+    def sampling_seed(self) -> int:
+        """The policy's noise seed for this trial (one per configuration and seed)."""
+        return self.seed * 1_000_003 + self.config
+
+
+def rollout(policy, env, spec: TrialSpec, video=None) -> ClosedLoopTrial:
+    """Run ``spec`` with ``policy`` (a :class:`egospeedup.policy.policy.Policy`) in ``env``
+    (a :class:`egospeedup.sim.env.UR5eEnv` of the task); ``video``, when given, captures
+    every control step (rendering only reads the state)."""
+    policy.reset(seed=spec.sampling_seed)
+    obs = env.reset_to(spec.config_dict)
+    if video is not None:
+        video.capture(env.data)
+    monitor = env.task.monitor(env.data)
+    limit = round(env.task.time_limit / env.ctrl_dt)
+    confirm = round(CONFIRM_S / env.ctrl_dt)
+    k, first, held, t_inf, t_phys = 0, None, 0, 0.0, 0.0
+    while k < limit:
+        t0 = time.perf_counter()
+        action = policy.act(obs)
+        t1 = time.perf_counter()
+        obs = env.step(action)
+        monitor.update()
+        k += 1
+        t_inf += t1 - t0
+        t_phys += time.perf_counter() - t1
+        if video is not None:
+            video.capture(env.data)
+        if env.has_nan():
+            break
+        if monitor.success():
+            first = k if first is None else first
+            held += 1
+            if held >= confirm:
+                break
+        else:
+            first, held = None, 0
+    success, failure = monitor.outcome()
+    success = success and first is not None and held >= confirm
+    if not success and failure is None:
+        failure = "timeout"
+    return ClosedLoopTrial(
+        spec.run,
+        spec.config,
+        spec.seed,
+        bool(success),
+        round(first * env.ctrl_dt, 4) if success else None,
+        None if success else failure,
+        k,
+        t_inf,
+        t_phys,
+        member=spec.member,
+        timed_out=not success and k >= limit,
+    )

@@ -1,0 +1,385 @@
+"""Closed-loop evaluation of trained methods: checks, trial plan, worker pool, report.
+
+:class:`EvalConfig` holds (and validates, once) everything that decides the trials;
+:func:`evaluate_runs` checks every run against the task, plans the paired trials
+(:class:`~egospeedup.eval.rollout.TrialSpec`), runs them over a pool of worker processes
+(each with its own simulation and policies, made once), aggregates them
+(:mod:`~egospeedup.eval.stats`) and writes ``eval.json``, ``table.md`` and the plots.
+Results do not depend on the number of workers.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from egospeedup.atomic import atomic_output
+from egospeedup.errors import InputError, UsageError
+from egospeedup.eval.report import eval_table
+from egospeedup.eval.rollout import CONFIRM_S, TrialSpec, rollout
+from egospeedup.eval.stats import ClosedLoopTrial, aggregate
+from egospeedup.provenance import run_record, to_json
+from egospeedup.sim import constants as C
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """What decides a closed-loop evaluation (recorded in ``eval.json``).
+
+    Every method gets the same: ``trials`` held-out configurations x its training seeds x
+    ``seeds`` (sampling seeds), ``action_steps`` actions executed per predicted chunk,
+    ``flow_steps`` Euler steps (None: each run's own), and with ``gripper_hysteresis``
+    the gripper command decoded open/closed (:class:`egospeedup.policy.policy.GripperDecoder`).
+    ``video``: render the first N trials of each method. ``workers`` changes only speed.
+    """
+
+    task: str
+    trials: int = 20
+    seeds: tuple[int, ...] = (0,)
+    workers: int = 1
+    action_steps: int = 8
+    flow_steps: int | None = None
+    video: int = 0
+    gripper_hysteresis: bool = True
+    allow_incomplete: bool = False
+
+    def __post_init__(self) -> None:
+        C.check_task(self.task)
+        for name, low in (("trials", 1), ("workers", 1), ("action_steps", 1), ("video", 0)):
+            if getattr(self, name) < low:
+                raise UsageError(
+                    f"--{name.replace('_', '-')} must be >= {low}, got {getattr(self, name)}"
+                )
+        if self.flow_steps is not None and self.flow_steps < 1:
+            raise UsageError(f"--flow-steps must be >= 1, got {self.flow_steps}")
+        seeds = tuple(int(s) for s in self.seeds) if self.seeds else (0,)
+        if any(s < 0 for s in seeds):
+            raise UsageError(f"--seeds must be >= 0, got {list(seeds)}")
+        if len(set(seeds)) < len(seeds):
+            raise UsageError(f"--seeds repeats a seed: {list(seeds)}")
+        object.__setattr__(self, "seeds", seeds)
+
+    def record(self, time_limit_s: float) -> dict:
+        d = asdict(self)
+        d["seeds"] = list(self.seeds)
+        return {**d, "confirm_s": CONFIRM_S, "time_limit_s": time_limit_s}
+
+
+@dataclass(frozen=True)
+class Method:
+    """A method under evaluation: a label and its run directories (one per training seed)."""
+
+    label: str
+    runs: tuple[Path, ...]
+
+
+def expand_method(path: Path) -> Method:
+    """A run directory is a method of one run; a folder of run directories (``seed0/``,
+    ``seed1/``, ... from ``train --seed`` given several times) is one method pooling them."""
+    from egospeedup.phases import natural_key
+    from egospeedup.policy.checkpoint import CONFIG, read_run_config
+
+    label = path.name or str(path)
+    if path.is_dir() and not (path / CONFIG).is_file():
+        subs = sorted(
+            (d for d in path.iterdir() if d.is_dir() and (d / CONFIG).is_file()),
+            key=lambda d: natural_key(d.name),
+        )
+        if subs:
+            return Method(label, tuple(subs))
+    read_run_config(path)  # one clear error when it is neither
+    return Method(label, (path,))
+
+
+def check_run_for_task(
+    run_dir: Path, task: str, env_dims: dict[str, int], allow_incomplete: bool = False
+) -> dict:
+    """A run's observation keys and sizes, and its action size, must fit the task's
+    environment, and its checkpoint must have trained all its configured steps.
+
+    ``env_dims``: observation key -> size, as the task's environment produces them.
+    Returns ``{"trained_steps", "steps", "data_sha256", "horizon"}`` for the report.
+    """
+    from egospeedup.policy.checkpoint import load_checkpoint, read_run_config
+
+    config = read_run_config(run_dir)
+    model = config["model"]
+    if model["action_dim"] != C.ACTION_DIM:
+        raise InputError(
+            run_dir,
+            "",
+            f"the policy outputs {model['action_dim']} actions; the UR5e takes {C.ACTION_DIM}",
+        )
+    missing = [k for k in model["obs_keys"] if k not in env_dims]
+    if missing:
+        raise InputError(
+            run_dir,
+            "",
+            f"the policy reads observation(s) {', '.join(missing)} that the {task} task does not provide "
+            f"(it provides {', '.join(sorted(env_dims))}); was it trained on another task?",
+        )
+    for k, dim in zip(model["obs_keys"], model["obs_dims"]):
+        if env_dims[k] != dim:
+            raise InputError(
+                run_dir,
+                "",
+                f"the policy expects obs/{k} of size {dim}; the {task} task gives {env_dims[k]}",
+            )
+    steps = int(config["train"]["steps"])
+    trained = int(load_checkpoint(run_dir)["step"])
+    if trained < steps:
+        if not allow_incomplete:
+            raise InputError(
+                run_dir,
+                "",
+                f"its checkpoint stopped at step {trained} of {steps} (interrupted training); "
+                "finish it with `egospeedup train --resume`, or pass --allow-incomplete",
+            )
+        import sys
+
+        print(
+            f"egospeedup eval: warning: {run_dir} trained {trained} of {steps} steps",
+            file=sys.stderr,
+        )
+    return {
+        "trained_steps": trained,
+        "steps": steps,
+        "data_sha256": config["data"].get("sha256"),
+        "horizon": int(model["horizon"]),
+    }
+
+
+# ----------------------------------------------------------------------------- workers
+class _Worker:
+    """One process's simulation and policies, made once (a pool initializer builds it)."""
+
+    def __init__(self, task: str, methods: list[list[str]], config: EvalConfig) -> None:
+        import torch
+
+        from egospeedup.policy.policy import GripperDecoder, Policy
+        from egospeedup.sim.env import UR5eEnv
+
+        torch.set_num_threads(1)
+        self.env = UR5eEnv(task)
+        grip = GripperDecoder(index=C.GRIPPER_ACTION) if config.gripper_hysteresis else None
+        self.policies = [
+            [
+                Policy(
+                    r, flow_steps=config.flow_steps, action_steps=config.action_steps, gripper=grip
+                )
+                for r in runs
+            ]
+            for runs in methods
+        ]
+
+    def run(self, spec: TrialSpec) -> ClosedLoopTrial:
+        """One trial; with a video path, also render it to that MP4 file."""
+        policy = self.policies[spec.run][spec.member]
+        if spec.video_path is None:
+            return rollout(policy, self.env, spec)
+        from egospeedup.eval.video import TrialVideo
+
+        video = TrialVideo(self.env.model, spec.video_path, fps=1.0 / self.env.ctrl_dt)
+        try:
+            trial = rollout(policy, self.env, spec, video)
+        except BaseException:
+            video.abort()
+            raise
+        video.close(trial.success)
+        return replace(trial, video=Path(spec.video_path).name)
+
+
+_worker: _Worker | None = None
+"""This process's worker (a pool process holds exactly one)."""
+
+
+def _init_worker(task: str, methods: list[list[str]], config: EvalConfig) -> None:
+    global _worker
+    _worker = _Worker(task, methods, config)
+
+
+def _run_trial(spec: TrialSpec) -> ClosedLoopTrial:
+    if _worker is None:  # _init_worker runs first in every pool process
+        raise RuntimeError("evaluation worker used before its initializer ran")
+    return _worker.run(spec)
+
+
+def plan_trials(
+    methods: list[Method], labels: list[str], config: EvalConfig, staging: Path | None
+) -> list[TrialSpec]:
+    """Every method's trials, in (configuration, training seed, sampling seed) order; the
+    first ``config.video`` of each are rendered into ``staging``."""
+    from egospeedup.eval.video import file_label
+    from egospeedup.sim.tasks import eval_configs
+
+    configs = eval_configs(config.task, config.trials)
+    specs = []
+    for r, m in enumerate(methods):
+        order = [
+            (ci, j, s)
+            for ci in range(config.trials)
+            for j in range(len(m.runs))
+            for s in config.seeds
+        ]
+        for n, (ci, j, s) in enumerate(order):
+            path = None
+            if n < config.video and staging is not None:
+                tag = f"_t{j}" if len(m.runs) > 1 else ""
+                path = str(staging / f"{file_label(labels[r])}{tag}_c{ci:03d}_s{s}.mp4")
+            specs.append(TrialSpec(r, j, ci, configs[ci], s, path))
+    return specs
+
+
+def _run_all(specs: list[TrialSpec], methods: list[Method], config: EvalConfig, progress: bool):
+    import multiprocessing as mp
+
+    from egospeedup.display import progress_bar
+
+    args = (config.task, [[str(x) for x in m.runs] for m in methods], config)
+    results: list[ClosedLoopTrial] = []
+    with progress_bar(len(specs), f"eval {config.task}", "trial", progress) as bar:
+        if config.workers == 1:
+            worker = _Worker(*args)
+            for spec in specs:
+                results.append(worker.run(spec))
+                bar.update(1)
+        else:
+            ctx = mp.get_context("spawn")
+            with ctx.Pool(config.workers, initializer=_init_worker, initargs=args) as pool:
+                for res in pool.imap(_run_trial, specs, chunksize=1):
+                    results.append(res)
+                    bar.update(1)
+    return results
+
+
+# ----------------------------------------------------------------------------- evaluate
+def evaluate_runs(
+    run_dirs: list[str | Path],
+    config: EvalConfig,
+    out_dir: str | Path | None = None,
+    *,
+    progress: bool = False,
+) -> dict:
+    """Closed-loop evaluation of trained methods on the task's held-out configurations.
+
+    Each entry of ``run_dirs`` is a method: a run directory, or a folder of run
+    directories (training seeds) pooled as one method; its trials pair with every other
+    method's by (configuration, training-seed index, sampling seed). The first method is
+    the reference for speedup and the paired t-tests. With ``out_dir``, writes
+    ``eval.json``, ``table.md``, ``success_time.png``, ``failures.png`` and, with
+    ``config.video``, ``videos/<method>_c<config>_s<seed>.mp4`` (see
+    :mod:`egospeedup.eval.video`); nothing is left behind if a trial fails.
+
+    Raises:
+        UsageError: no runs, or ``--action-steps`` beyond a run's horizon, or videos
+            without a report folder.
+        InputError: a run that does not fit the task, or stopped before its steps.
+    """
+    import shutil
+    import tempfile
+
+    if config.video:
+        from egospeedup.eval.video import ensure_offscreen_gl
+
+        ensure_offscreen_gl()  # before MuJoCo is imported, here and in the workers
+        if out_dir is None:
+            raise UsageError("--video needs a report folder: add -o REPORT_DIR")
+    from egospeedup.sim.env import UR5eEnv
+    from egospeedup.sim.tasks import eval_configs
+
+    if not run_dirs:
+        raise UsageError("give at least one RUN_DIR")
+    methods = [expand_method(Path(r)) for r in run_dirs]
+    env = UR5eEnv(config.task)
+    env_dims = {
+        k: int(np.asarray(v).size) for k, v in env.reset_to(eval_configs(config.task, 1)[0]).items()
+    }
+    run_info = {}
+    for m in methods:
+        for r in m.runs:
+            info = check_run_for_task(r, config.task, env_dims, config.allow_incomplete)
+            if info["horizon"] < config.action_steps:
+                raise UsageError(
+                    f"--action-steps {config.action_steps} exceeds the policy horizon "
+                    f"{info['horizon']} of {r}"
+                )
+            run_info[str(r)] = info
+    labels = [m.label for m in methods]
+    if len(set(labels)) < len(labels):
+        labels = [str(r) for r in run_dirs]
+    staging: Path | None = None
+    made_out = False
+    if config.video:
+        from egospeedup.eval.video import check_offscreen
+
+        check_offscreen(env.model)
+        made_out = not Path(out_dir).exists()
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=".videos.", suffix=".tmp", dir=out_dir))
+    specs = plan_trials(methods, labels, config, staging)
+    try:
+        results = _run_all(specs, methods, config, progress)
+    except BaseException:
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
+            if made_out:
+                with contextlib.suppress(OSError):
+                    Path(out_dir).rmdir()
+        raise
+    results = [replace(t, video=f"videos/{t.video}") if t.video is not None else t for t in results]
+    aggs = aggregate(results, len(methods), env.task.failure_kinds)
+    report = {
+        "provenance": run_record(
+            "eval",
+            config.record(env.task.time_limit),
+            {
+                label: {
+                    "runs": [
+                        {
+                            "run_dir": str(r),
+                            **run_info[str(r)],
+                            "checkpoint_sha256": _sha256(r / "checkpoint.pt"),
+                        }
+                        for r in m.runs
+                    ]
+                }
+                for label, m in zip(labels, methods)
+            },
+        ),
+        "runs": [
+            {"label": label, "run_dirs": [str(r) for r in m.runs], **agg}
+            for label, m, agg in zip(labels, methods, aggs)
+        ],
+        "trials": [{**asdict(t), "run": labels[t.run]} for t in results],
+        "table": eval_table(labels, aggs, config.task),
+    }
+    if out_dir is not None:
+        _write_report(Path(out_dir), report, labels, aggs, config.task, staging)
+    return report
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _write_report(
+    out: Path, report: dict, labels: list[str], aggs: list[dict], task: str, staging: Path | None
+) -> None:
+    from egospeedup.eval.video import install_videos
+    from egospeedup.plots import plot_eval
+
+    with atomic_output(out / "eval.json") as tmp:
+        tmp.write_text(to_json(report) + "\n", encoding="utf-8")
+    with atomic_output(out / "table.md") as tmp:
+        tmp.write_text(eval_table(labels, aggs, task, markdown=True), encoding="utf-8")
+    plot_eval(out, labels, aggs, task)
+    if staging is not None:
+        install_videos(staging, out / "videos")
