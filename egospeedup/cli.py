@@ -471,6 +471,13 @@ class Device(str, Enum):
     cuda = "cuda"
 
 
+class Precision(str, Enum):
+    """Training arithmetic."""
+
+    fp32 = "fp32"
+    bf16 = "bf16"
+
+
 @app.command()
 def train(
     data: Annotated[
@@ -502,6 +509,13 @@ def train(
         ),
     ] = None,
     device: Annotated[Device, typer.Option(help="auto picks cuda when present.")] = Device.auto,
+    precision: Annotated[
+        Precision,
+        typer.Option(
+            help="Training arithmetic: bf16 autocasts the network passes (faster on CPUs with "
+            "AMX or AVX-512 BF16; weights and loss stay float32)."
+        ),
+    ] = Precision.fp32,
     obs_keys: Annotated[
         list[str] | None,
         typer.Option(
@@ -621,6 +635,7 @@ def train(
                 batch_size=batch_size,
                 seed=s,
                 device=device.value,
+                precision=precision.value,
                 obs_keys=list(obs_keys or []),
                 backbone=backbone.value,
                 checkpoint_every=checkpoint_every,

@@ -60,6 +60,7 @@ def test_collect_writes_the_contract(collected):
             "rope_keypoints",
             "grasp_rel",
             "far_rel",
+            "grasp_yaw",
         }
         # robomimic's next_obs: obs shifted by one step
         for k in g["obs"]:
@@ -72,6 +73,10 @@ def test_collect_writes_the_contract(collected):
         np.testing.assert_allclose(  # the far end is the last of the keypoints
             g["obs/far_rel"][()] + g["obs/tcp_pos"][()], g["obs/rope_keypoints"][:, -3:], atol=1e-6
         )
+        # the demonstrator turns the wrist by grasp_yaw on the way down: ~0 once it grips
+        yaw = g["obs/grasp_yaw"][:, 0]
+        close = int(np.argmax(g["actions"][:, -1] > 0.5))
+        assert np.all(np.abs(yaw) <= np.pi / 2) and abs(yaw[close]) < np.radians(2)
         assert json.loads(g.attrs["config"])["turns"]
     human = read_phase_table(collected / "human.csv")
     assert len(human.demos) == 3 and human.phase_names == idx.phase_names

@@ -398,3 +398,19 @@ def test_resume_with_another_data_file_is_a_data_error(tmp_path, cli):
     assert cli("train", a, "-o", tmp_path / "run", *common)[0] == 0
     rc, _, err = cli("train", b, "-o", tmp_path / "run", "--resume", *common[:1], 4, *common[2:])
     assert rc == 1 and "b.h5: is not the file" in err and "a.h5" in err
+
+
+def test_bf16_training_learns_and_records_its_precision(tmp_path):
+    data = toy_file(tmp_path / "toy.h5", episodes=3, T=20)
+    cfg = small_cfg(steps=200, log_every=50, checkpoint_every=200, precision="bf16")
+    res = train(data, tmp_path / "bf16", cfg)
+    with open(tmp_path / "bf16" / "train_log.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert np.isfinite(res.final_loss) and float(rows[-1]["loss"]) < 0.5 * float(rows[0]["loss"])
+    saved = json.loads((tmp_path / "bf16" / "config.json").read_text())["train"]
+    assert saved["precision"] == "bf16"
+    ck = torch.load(tmp_path / "bf16" / "checkpoint.pt", weights_only=True)
+    assert all(v.dtype == torch.float32 for v in ck["ema"].values())  # weights stay fp32
+    with pytest.raises(UsageError, match="fp32 or bf16"):
+        train(data, tmp_path / "x", small_cfg(precision="fp16"))
+    assert not (tmp_path / "x").exists()

@@ -192,3 +192,31 @@ def test_cameras_render_offscreen(monkeypatch):
             pytest.fail(f"rendering failed for another reason than a missing GL context: {last}")
         pytest.skip(f"no offscreen GL here: {last}")
     assert float(res.stdout.split("STD")[1]) > 1.0  # a real picture, not a blank frame
+
+
+def test_wrap_half_turn_and_rope_grasp_yaw():
+    from egospeedup.sim.tasks import RopeTask, wrap_half_turn
+
+    for a, want in [
+        (0.0, 0.0),
+        (np.pi / 2, -np.pi / 2),
+        (-np.pi / 2, -np.pi / 2),
+        (3.0, 3.0 - np.pi),
+    ]:
+        assert wrap_half_turn(a) == pytest.approx(want)
+    kp = np.zeros((4, 3))
+    kp[1, :2], kp[2, :2] = (0.0, 0.0), (0.03, 0.0)  # segment 1 along +x: fingers across it
+    assert RopeTask.grasp_yaw(kp) == pytest.approx(-np.pi / 2)  # +90 deg wraps to -90 deg
+    kp[2, :2] = (0.03, 0.03)  # along +45 deg: grasp at 135 deg = -45 deg
+    assert RopeTask.grasp_yaw(kp) == pytest.approx(-np.pi / 4)
+
+
+def test_rope_grasp_yaw_obs_is_the_turn_from_the_tcp_yaw():
+    from egospeedup.sim.tasks import RopeTask, eval_configs, wrap_half_turn
+
+    env = UR5eEnv("rope")
+    obs = env.reset_to(eval_configs("rope", 1)[0])
+    x_axis = env.data.site_xmat[env.tcp_site][[0, 3]]
+    tcp_yaw = np.arctan2(x_axis[1], x_axis[0])
+    want = wrap_half_turn(RopeTask.grasp_yaw(env.task.keypoints(env.data)) - tcp_yaw)
+    assert obs["grasp_yaw"].shape == (1,) and obs["grasp_yaw"][0] == pytest.approx(want)

@@ -94,6 +94,11 @@ class TrainConfig:
     """Log training loss every K steps; validation loss at every checkpoint."""
     threads: int = 2
     """torch CPU threads."""
+    precision: str = "fp32"
+    """Arithmetic of the training forward/backward passes: ``fp32``, or ``bf16``
+    (``torch.autocast``; weights, optimiser, EMA and loss stay float32). On CPUs with
+    AMX/AVX-512 BF16 it is ~1.35x the samples/s of fp32 (``bench/bench_train.py``);
+    inference always runs in float32."""
 
     def to_dict(self) -> dict:
         d = asdict(self)

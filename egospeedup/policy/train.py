@@ -302,6 +302,8 @@ def _check_specs(specs: list[MemberSpec], resume: bool) -> list[MemberSpec]:
     first = specs[0].cfg
     if first.steps < 1 or first.batch_size < 1:
         raise UsageError("--steps and --batch-size must be >= 1")
+    if first.precision not in ("fp32", "bf16"):
+        raise UsageError(f"--precision {first.precision!r}: expected fp32 or bf16")
     dirs = [s.run_dir.resolve() for s in specs]
     if len(set(dirs)) < len(dirs):
         raise UsageError("two policies of this command would write the same run folder")
@@ -582,6 +584,9 @@ def train_group(
     sps, last = 0.0, [float("nan")] * K
     vals: list[float | None] = [None] * K
     desc = "train" if K == 1 else f"train x{K}"
+    autocast = torch.autocast(
+        device.type, dtype=torch.bfloat16, enabled=cfg.precision == "bf16"
+    )  # the passes only: parameters, optimiser, EMA and the loss stay float32
     try:
         with progress_bar(cfg.steps - step, desc, "step", progress) as bar:
             while step < end:
@@ -596,17 +601,19 @@ def train_group(
                     xs.append(x1), os_.append(obs), ms.append(mask)
                     x0s.append(x0), ts.append(t), tcs.append(tc)
                 stack = torch.stack
-                loss, _ = flow_loss(
-                    net,
-                    ema_net,
-                    stack(xs),
-                    stack(os_),
-                    stack(ms),
-                    stack(x0s),
-                    stack(ts),
-                    stack(tcs),
-                    cfg.consistency_dt,
-                )
+                with autocast:
+                    loss, _ = flow_loss(
+                        net,
+                        ema_net,
+                        stack(xs),
+                        stack(os_),
+                        stack(ms),
+                        stack(x0s),
+                        stack(ts),
+                        stack(tcs),
+                        cfg.consistency_dt,
+                    )
+                loss = loss.float()
                 opt.zero_grad(set_to_none=True)
                 loss.sum().backward()
                 _clip_per_member([params[n] for n in names], 1.0)

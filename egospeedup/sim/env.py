@@ -139,7 +139,8 @@ class UR5eEnv:
             "tcp_pos": tcp,
         }
         obs.update(self.task.object_obs(d))
-        obs.update(self.task.relative_obs(d, tcp))
+        x_axis = d.site_xmat[self.tcp_site][[0, 3]]  # the TCP frame's x axis, world x and y
+        obs.update(self.task.relative_obs(d, tcp, float(np.arctan2(x_axis[1], x_axis[0]))))
         return obs
 
     def arm_qpos_now(self) -> NDArray[np.float64]:

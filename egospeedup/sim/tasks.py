@@ -52,6 +52,12 @@ def _free_joint_addr(model: mujoco.MjModel, body: str) -> tuple[int, int]:
     return int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j])
 
 
+def wrap_half_turn(angle: float) -> float:
+    """An angle (rad) wrapped to [-pi/2, pi/2): the two fingers are symmetric, so a grasp
+    yaw and the same yaw plus pi are one grasp."""
+    return float((angle + np.pi / 2) % np.pi - np.pi / 2)
+
+
 def _yaw_quat(yaw: float) -> NDArray:
     return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
 
@@ -175,7 +181,7 @@ class BlockTask:
         )
         return {"block_poses": poses, "tray_pos": data.xpos[self.tray_body].copy()}
 
-    def relative_obs(self, data: mujoco.MjData, tcp: NDArray) -> dict[str, NDArray]:
+    def relative_obs(self, data: mujoco.MjData, tcp: NDArray, tcp_yaw: float) -> dict[str, NDArray]:
         """The base block's and the tray's positions minus the TCP position (m)."""
         return {
             "block_rel": data.xpos[self.body["base_block"]] - tcp,
@@ -362,15 +368,26 @@ class RopeTask:
         kp = self.keypoints(data)[::2]
         return {"rope_keypoints": kp.ravel().copy()}
 
-    def relative_obs(self, data: mujoco.MjData, tcp: NDArray) -> dict[str, NDArray]:
-        """The two task points relative to the TCP (m), as Block's ``block_rel``/``tray_rel``:
+    def relative_obs(self, data: mujoco.MjData, tcp: NDArray, tcp_yaw: float) -> dict[str, NDArray]:
+        """The task relative to the gripper, as Block's ``block_rel``/``tray_rel``:
         ``grasp_rel`` the grasp point (middle of segment ``GRASP_SEGMENT``) and ``far_rel``
-        the rope's far end (the point the straightening pulls away from)."""
+        the rope's far end (the point the straightening pulls away from), minus the TCP
+        position (m); ``grasp_yaw`` (1,) the wrist turn (rad, in [-pi/2, pi/2)) from the
+        TCP's yaw to the grasp yaw across the grasp segment (:meth:`grasp_yaw`), the turn
+        the demonstrator makes on its way down."""
         kp = self.keypoints(data)
         return {
             "grasp_rel": 0.5 * (kp[GRASP_SEGMENT] + kp[GRASP_SEGMENT + 1]) - tcp,
             "far_rel": kp[-1] - tcp,
+            "grasp_yaw": np.array([wrap_half_turn(self.grasp_yaw(kp) - tcp_yaw)]),
         }
+
+    @staticmethod
+    def grasp_yaw(kp: NDArray) -> float:
+        """World yaw (rad, in [-pi/2, pi/2)) of a grasp across segment ``GRASP_SEGMENT`` of
+        the keypoints ``kp`` (N+1, 3): the fingers close perpendicular to the segment."""
+        seg_dir = kp[GRASP_SEGMENT + 1, :2] - kp[GRASP_SEGMENT, :2]
+        return wrap_half_turn(np.arctan2(seg_dir[1], seg_dir[0]) + np.pi / 2)
 
     def motion_key(self) -> str:
         return "rope_keypoints"
@@ -382,9 +399,7 @@ class RopeTask:
     def plan(self, config: dict, data: mujoco.MjData) -> list[Waypoint]:
         kp = self.keypoints(data)
         g = 0.5 * (kp[GRASP_SEGMENT] + kp[GRASP_SEGMENT + 1])
-        seg_dir = kp[GRASP_SEGMENT + 1, :2] - kp[GRASP_SEGMENT, :2]
-        yaw = float(np.arctan2(seg_dir[1], seg_dir[0]) + np.pi / 2)
-        yaw = (yaw + np.pi / 2) % np.pi - np.pi / 2  # fingers are symmetric: keep |yaw| <= 90 deg
+        yaw = self.grasp_yaw(kp)  # the demonstrator starts at yaw 0: a turn of at most 90 deg
         far = kp[-1, :2]
         away = g[:2] - far
         away /= np.linalg.norm(away) + 1e-9
