@@ -790,7 +790,7 @@ def eval_(
     config = EvalConfig(
         task.value,
         trials=trials,
-        seeds=tuple(seeds or (0,)),
+        seeds=tuple(seeds or ()),
         workers=workers,
         action_steps=action_steps,
         flow_steps=flow_steps,
@@ -829,7 +829,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0
         ctx = getattr(exc, "ctx", None)
         path = ctx.command_path if ctx is not None else prog
-        _fail(path, f"{exc.format_message()} (see '{path} --help')")
+        _fail(path, f"{_plain(exc.format_message())} (see '{path} --help')")
         return getattr(exc, "exit_code", 2)
     except (KeyboardInterrupt, typer.Abort):
         _fail(prog, "interrupted; no output was written")
@@ -953,6 +953,21 @@ def report(
 
 def _fail(prog: str, message: str) -> None:
     print(f"{prog}: error: {' '.join(message.split())}", file=sys.stderr)
+
+
+_VALIDATOR_WORDING = (
+    ("Value error, ", ""),
+    ("Input should be greater than or equal to ", "expected a number >= "),
+    ("Input should be less than or equal to ", "expected a number <= "),
+)
+"""typer 0.29 validates options with pydantic and passes its wording through."""
+
+
+def _plain(message: str) -> str:
+    """An option error in the tool's words rather than the validator library's."""
+    for theirs, ours in _VALIDATOR_WORDING:
+        message = message.replace(theirs, ours)
+    return message
 
 
 def _command_names() -> set[str]:

@@ -233,3 +233,11 @@ def test_messages_name_what_is_wrong(tmp_path, cli, robot_file, human_file):
     rc, _, err = cli("collect", "--task", "block", "-o", tmp_path / "used", "--robot-demos", 1)
     assert rc == 2 and "already holds robot.h5" in err and "--overwrite" in err
     assert (tmp_path / "used" / "robot.h5").read_text() == "x"
+
+
+def test_option_errors_in_the_tools_words(tmp_path, cli, robot_file):
+    rc, _, err = cli("train", robot_file, "-o", tmp_path / "r", "--backbone", "foo")
+    assert rc == 2 and "'foo' is not one of 'mlp', 'dit'" in err and "Value error" not in err
+    rc, _, err = cli("eval", tmp_path / "r", "--flow-steps", "0")
+    assert rc == 2 and "expected a number >= 1" in err and "Input should" not in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "r").exists()

@@ -414,3 +414,10 @@ def test_bf16_training_learns_and_records_its_precision(tmp_path):
     with pytest.raises(UsageError, match="fp32 or bf16"):
         train(data, tmp_path / "x", small_cfg(precision="fp16"))
     assert not (tmp_path / "x").exists()
+
+
+def test_bf16_refused_where_it_would_be_ignored(tmp_path):
+    data = toy_file(tmp_path / "toy.h5", episodes=3, T=20)
+    with pytest.raises(UsageError, match="--autospeed trains in fp32"):
+        train(data, tmp_path / "a", small_cfg(precision="bf16", autospeed=[0.8, 2.2]))
+    assert not (tmp_path / "a").exists()

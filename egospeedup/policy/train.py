@@ -304,6 +304,8 @@ def _check_specs(specs: list[MemberSpec], resume: bool) -> list[MemberSpec]:
         raise UsageError("--steps and --batch-size must be >= 1")
     if first.precision not in ("fp32", "bf16"):
         raise UsageError(f"--precision {first.precision!r}: expected fp32 or bf16")
+    if first.precision != "fp32" and first.autospeed is not None:
+        raise UsageError("--precision bf16 applies to plain training; --autospeed trains in fp32")
     dirs = [s.run_dir.resolve() for s in specs]
     if len(set(dirs)) < len(dirs):
         raise UsageError("two policies of this command would write the same run folder")

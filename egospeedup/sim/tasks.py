@@ -377,10 +377,16 @@ class RopeTask:
         the demonstrator makes on its way down."""
         kp = self.keypoints(data)
         return {
-            "grasp_rel": 0.5 * (kp[GRASP_SEGMENT] + kp[GRASP_SEGMENT + 1]) - tcp,
+            "grasp_rel": self.grasp_point(kp) - tcp,
             "far_rel": kp[-1] - tcp,
             "grasp_yaw": np.array([wrap_half_turn(self.grasp_yaw(kp) - tcp_yaw)]),
         }
+
+    @staticmethod
+    def grasp_point(kp: NDArray) -> NDArray:
+        """(3,) the grasp point of the keypoints ``kp`` (N+1, 3): the middle of segment
+        ``GRASP_SEGMENT``."""
+        return 0.5 * (kp[GRASP_SEGMENT] + kp[GRASP_SEGMENT + 1])
 
     @staticmethod
     def grasp_yaw(kp: NDArray) -> float:
@@ -398,7 +404,7 @@ class RopeTask:
 
     def plan(self, config: dict, data: mujoco.MjData) -> list[Waypoint]:
         kp = self.keypoints(data)
-        g = 0.5 * (kp[GRASP_SEGMENT] + kp[GRASP_SEGMENT + 1])
+        g = self.grasp_point(kp)
         yaw = self.grasp_yaw(kp)  # the demonstrator starts at yaw 0: a turn of at most 90 deg
         far = kp[-1, :2]
         away = g[:2] - far
