@@ -41,3 +41,8 @@ class UsageError(EgoSpeedupError):
     """Options that are inconsistent with each other or with the inputs."""
 
     exit_code = 2
+
+
+class DemonstratorError(EgoSpeedupError):
+    """A simulated demonstrator failed too often to record the demonstrations asked for
+    (``egospeedup collect``): nothing is written."""

@@ -188,3 +188,17 @@ def test_collect_gives_the_same_files_for_any_number_of_workers(tmp_path):
         for n in names:
             if isinstance(a[n], h5py.Dataset):
                 np.testing.assert_array_equal(a[n][()], b[n][()], err_msg=n)
+
+
+def test_collect_reports_a_demonstrator_that_keeps_failing(tmp_path, cli, monkeypatch):
+    from egospeedup.sim import collect as collect_mod
+
+    monkeypatch.setattr(collect_mod, "_human_attempt", lambda hand, ss: ("human_failed", None))
+    out = tmp_path / "never"
+    rc, _, err = cli(
+        "collect", "--task", "block", "--robot-demos", 1, "--human-demos", 2, "-o", out
+    )
+    errors = [line for line in err.splitlines() if "error" in line]
+    assert rc == 1 and "Traceback" not in err and len(errors) == 1, err
+    assert "only 0 of 2 human demonstrations succeeded in 18 attempts" in errors[0], err
+    assert not out.exists() or not any(out.iterdir())  # nothing written

@@ -195,7 +195,7 @@ def test_cameras_render_offscreen(monkeypatch):
 
 
 def test_wrap_half_turn_and_rope_grasp_yaw():
-    from egospeedup.sim.tasks import RopeTask, wrap_half_turn
+    from egospeedup.sim.tasks import GRASP_SEGMENT, RopeTask, wrap_half_turn
 
     for a, want in [
         (0.0, 0.0),
@@ -204,11 +204,30 @@ def test_wrap_half_turn_and_rope_grasp_yaw():
         (3.0, 3.0 - np.pi),
     ]:
         assert wrap_half_turn(a) == pytest.approx(want)
+    g = GRASP_SEGMENT
     kp = np.zeros((4, 3))
-    kp[1, :2], kp[2, :2] = (0.0, 0.0), (0.03, 0.0)  # segment 1 along +x: fingers across it
+    kp[g, :2], kp[g + 1, :2] = (0.0, 0.0), (0.03, 0.0)  # grasp segment along +x: fingers across
     assert RopeTask.grasp_yaw(kp) == pytest.approx(-np.pi / 2)  # +90 deg wraps to -90 deg
-    kp[2, :2] = (0.03, 0.03)  # along +45 deg: grasp at 135 deg = -45 deg
+    kp[g + 1, :2] = (0.03, 0.03)  # along +45 deg: grasp at 135 deg = -45 deg
     assert RopeTask.grasp_yaw(kp) == pytest.approx(-np.pi / 4)
+    assert RopeTask.grasp_point(kp) == pytest.approx([0.015, 0.015, 0.0])
+
+
+def test_rope_plan_drags_past_taut_along_the_far_to_grasp_line():
+    from egospeedup.sim.tasks import DRAG_REACH, ROPE_LENGTH, eval_configs
+
+    env = UR5eEnv("rope")
+    cfg = eval_configs("rope", 1)[0]
+    env.reset_to(cfg)
+    kp = env.task.keypoints(env.data)
+    grasp, far = env.task.grasp_point(kp)[:2], kp[-1, :2]
+    plan = env.task.plan(cfg, env.data)
+    assert plan[0].pos[:2] == pytest.approx(grasp)  # above the grasp point
+    drag = np.array(plan[4].pos[:2])
+    # the drag ends DRAG_REACH rope lengths from the far end, on the line far -> grasp
+    assert np.linalg.norm(drag - far) == pytest.approx(DRAG_REACH * ROPE_LENGTH, rel=1e-6)
+    u, w = drag - far, grasp - far
+    assert abs(u[0] * w[1] - u[1] * w[0]) < 1e-9 and u @ w > 0
 
 
 def test_rope_grasp_yaw_obs_is_the_turn_from_the_tcp_yaw():

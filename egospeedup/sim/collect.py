@@ -19,7 +19,7 @@ import numpy as np
 
 from egospeedup import __version__
 from egospeedup.atomic import atomic_output
-from egospeedup.errors import UsageError
+from egospeedup.errors import DemonstratorError, UsageError
 from egospeedup.phases import write_phase_table
 from egospeedup.segment import SegmentationError, object_points, segment_events
 from egospeedup.sim import constants as C
@@ -122,8 +122,10 @@ def _run_attempts(
     width = 1 if pool is None else 2 * workers
     while len(kept) < wanted:
         if attempts >= limit:
-            raise RuntimeError(
-                f"only {len(kept)} of {wanted} {kind} demos succeeded in {attempts} attempts"
+            raise DemonstratorError(
+                f"only {len(kept)} of {wanted} {kind} demonstrations succeeded in "
+                f"{attempts} attempts (at most {MAX_ATTEMPTS_FACTOR} x wanted + 10 are tried); "
+                "the demonstrator cannot do this task as configured, nothing was written"
             )
         batch = seeds.spawn(min(width, limit - attempts))
         if pool is None:

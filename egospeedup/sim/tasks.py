@@ -270,7 +270,17 @@ ROPE_RADIUS = 0.008
 ROPE_LENGTH = ROPE_SEGMENTS * ROPE_SEG_LEN
 STRAIGHT_FRACTION = 0.85
 """Success threshold: end-to-end distance / rope length."""
-GRASP_SEGMENT = 1
+GRASP_SEGMENT = 0
+"""The segment the demonstrators grasp (across its middle): the rope's end segment. A grasp
+one segment in (as before) leaves a 45 mm tail that the drag folds back onto the rope:
+the robot demonstrator then failed the straightness check in 14 of 30 seeded attempts and
+the human model in 5 of 20; on the end segment 2 of 30 and 2 of 20 (the same seeded
+configurations; ``bench/rope_demonstrator.py`` measures it)."""
+DRAG_REACH = 1.02
+"""The demonstrators drag the grasp point to this many rope lengths from where the far end
+lay at the start, along the line from the far end through the grasp (just past taut). A
+longer drag (1.4) straightened the robot's rope in 30 of 30 attempts but made the human
+model's fast swing whip it (1 of 20 straight), so both keep 1.02."""
 
 
 class RopeTask:
@@ -409,7 +419,7 @@ class RopeTask:
         far = kp[-1, :2]
         away = g[:2] - far
         away /= np.linalg.norm(away) + 1e-9
-        goal = far + away * (ROPE_LENGTH * 1.02)
+        goal = far + away * (ROPE_LENGTH * DRAG_REACH)
         z_grasp, z_pre, z_drag = 0.019, 0.08, 0.05
         return [
             Waypoint((g[0], g[1], z_pre), yaw, 0.0, "free", 0.02, 0),
