@@ -67,7 +67,7 @@ def test_collect_writes_the_contract(collected):
             np.testing.assert_array_equal(g["next_obs"][k][:-1], g["obs"][k][1:])
         np.testing.assert_allclose(
             g["obs/grasp_rel"][0] + g["obs/tcp_pos"][0],
-            g["obs/rope_keypoints"][0][3:6],  # the joint 1.5 cm from the grasp point
+            g["obs/rope_keypoints"][0][0:3],  # the rope's end, 1.5 cm from the grasp point
             atol=0.02,
         )
         np.testing.assert_allclose(  # the far end is the last of the keypoints
