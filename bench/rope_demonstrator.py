@@ -41,7 +41,8 @@ def measure(kind: str, n: int) -> tuple[int, np.ndarray]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--grasp-segment", type=int, nargs="+", default=[0, 1])
+    segments = range(tasks.ROPE_SEGMENTS)
+    ap.add_argument("--grasp-segment", type=int, nargs="+", default=[0, 1], choices=segments)
     ap.add_argument("--drag-reach", type=float, nargs="+", default=[1.02, 1.4])
     ap.add_argument("--robot", type=int, default=30)
     ap.add_argument("--human", type=int, default=20)

@@ -124,8 +124,8 @@ def _run_attempts(
         if attempts >= limit:
             raise DemonstratorError(
                 f"only {len(kept)} of {wanted} {kind} demonstrations succeeded in "
-                f"{attempts} attempts (at most {MAX_ATTEMPTS_FACTOR} x wanted + 10 are tried); "
-                "the demonstrator cannot do this task as configured, nothing was written"
+                f"{attempts} attempts, the most tried for {wanted}; the demonstrator cannot do "
+                "this task as configured, nothing was written"
             )
         batch = seeds.spawn(min(width, limit - attempts))
         if pool is None:
