@@ -503,6 +503,7 @@ def train(
         list[int] | None,
         typer.Option(
             min=0,
+            metavar="<int>",
             help="Seed of the split, initialisation, batches and noise; repeat it to train one "
             "policy per seed in one process (OUTPUT/seed<k>/).  \\[default: 0]",
             show_default=False,
@@ -520,6 +521,7 @@ def train(
         list[str] | None,
         typer.Option(
             "--obs-keys",
+            metavar="<key>",
             help="Observation keys (repeat the option).  \\[default: all 1-D-per-step obs]",
             show_default=False,
         ),
@@ -609,7 +611,7 @@ def train(
     loss.png to each run directory. Several seeds (--seed 0 --seed 1) or files train
     together, each exactly as it would alone, into OUTPUT/seed<k>/ or OUTPUT/<file
     stem>/ (and seed<k>/ below it): in one process, or split over --jobs processes.
-    Ctrl-C saves the checkpoints; --resume continues them.
+    Ctrl-C (or SIGTERM, e.g. `kill PID`) saves the checkpoints; --resume continues them.
 
     Example: egospeedup train retimed.h5 -o runs/egospeedup --seed 0 --seed 1
     """
@@ -689,6 +691,7 @@ def eval_(
         list[int] | None,
         typer.Option(
             "--seeds",
+            metavar="<int>",
             help="Policy sampling seeds (repeat the option).  \\[default: 0]",
             show_default=False,
         ),

@@ -233,6 +233,8 @@ def test_help_reads_and_light_imports(tmp_path, robot_file, human_file):
             [sys.executable, "-m", "egospeedup", *args, "--help"], capture_output=True, text=True
         )
         assert res.returncode == 0 and "Usage" in res.stdout
+        # repeatable options show their element type, not a Python type
+        assert not [ln for ln in res.stdout.splitlines() if "--" in ln and "list[" in ln], args
 
 
 def test_retime_link_writes_links_and_reports_a_moved_source(tmp_path, human_file, cli):

@@ -421,3 +421,35 @@ def test_bf16_refused_where_it_would_be_ignored(tmp_path):
     with pytest.raises(UsageError, match="--autospeed trains in fp32"):
         train(data, tmp_path / "a", small_cfg(precision="bf16", autospeed=[0.8, 2.2]))
     assert not (tmp_path / "a").exists()
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_sigterm_saves_the_checkpoints_like_ctrl_c(tmp_path, jobs):
+    """A background run ended with SIGTERM (kill, a scheduler's limit) saves every member
+    and exits 130 with the resume hint, as Ctrl-C does; --jobs workers get it passed on."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    data = toy_file(tmp_path / "toy.h5", episodes=3, T=20)
+    out = tmp_path / "run"
+    seeds = ["--seed", "0", "--seed", "1"]
+    cmd = [sys.executable, "-m", "egospeedup", "train", str(data), "-o", str(out), *seeds]
+    cmd += ["--steps", "1000000", "--checkpoint-every", "1000000", "--backbone", "mlp"]
+    cmd += ["--threads", str(jobs), "--jobs", str(jobs), "--batch-size", "8"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    runs = [out / "seed0", out / "seed1"]
+    deadline = time.monotonic() + 120
+    # config.json is written once the handler is in place and training is about to start
+    while not all((r / "config.json").exists() for r in runs):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.2)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "interrupted at step" in stdout and "--resume" in stdout
+    for r in runs:
+        ck = torch.load(r / "checkpoint.pt", weights_only=True)
+        assert ck["step"] < 1000000  # saved on the signal (no periodic save this early)

@@ -13,7 +13,8 @@ Each member writes a complete run directory (see :mod:`egospeedup.policy.checkpo
 ``config.json``, ``checkpoint.pt`` (written atomically every ``checkpoint_every`` steps
 and at the end), ``train_log.csv`` (step, loss, val_loss, lr, samples_per_s) and
 ``loss.png``. ``resume=True`` continues from the checkpoints and gives the same result
-as an uninterrupted run; Ctrl-C saves every member and stops cleanly.
+as an uninterrupted run; Ctrl-C, or SIGTERM (``kill``, a scheduler's time limit), saves
+every member and stops cleanly.
 """
 
 from __future__ import annotations
@@ -22,7 +23,12 @@ import copy
 import csv
 import json
 import math
+import os
+import signal
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -50,6 +56,41 @@ from egospeedup.provenance import file_record, run_record, sha256_file, to_json
 LOG_COLUMNS = ("step", "loss", "val_loss", "lr", "samples_per_s")
 RESUMABLE = ("steps", "device", "threads", "checkpoint_every", "log_every")
 """TrainConfig fields that may differ on --resume (the rest define the run)."""
+
+
+@contextmanager
+def sigterm_interrupts(forward: bool = False) -> Iterator[None]:
+    """Within the block, SIGTERM stops training as Ctrl-C does (checkpoints saved).
+
+    A background run (``nohup``, a job scheduler, ``timeout``) is ended with SIGTERM, which
+    by default kills the process where it stands and loses the steps since the last
+    checkpoint. The handler raises :class:`KeyboardInterrupt` once (the training loop saves
+    on it); further SIGTERMs are ignored while it saves (``kill -9`` still ends it), so a
+    signal sent to the whole process group cannot kill a worker half-way through its save.
+    With ``forward``, the signal is passed on to this process's worker processes first (the
+    ``--jobs`` workers), which save their members in the same way. Only the main thread can
+    set handlers; elsewhere the block runs unchanged. The previous handler is restored on
+    leaving the block.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGTERM)
+
+    def handler(signum: int, frame: object) -> None:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if forward:
+            import multiprocessing as mp
+
+            for child in mp.active_children():
+                os.kill(child.pid, signal.SIGTERM)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def learning_rate(step: int, cfg: TrainConfig) -> float:
@@ -410,7 +451,10 @@ def train_jobs(
         [replace(s, cfg=replace(s.cfg, threads=threads)) for s in specs[j::jobs]]
         for j in range(jobs)
     ]
-    with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
+    with (
+        sigterm_interrupts(forward=True),
+        ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool,
+    ):
         futures = [
             pool.submit(_train_part, part, resume, progress and j == 0)
             for j, part in enumerate(parts)
@@ -446,6 +490,14 @@ def train_group(
             resume that cannot continue.
         InputError: unreadable data.
     """
+    with sigterm_interrupts():
+        return _train_group(specs, resume=resume, progress=progress, stop_after=stop_after)
+
+
+def _train_group(
+    specs: list[MemberSpec], *, resume: bool, progress: bool, stop_after: int | None
+) -> list[TrainResult]:
+    """The body of :func:`train_group`."""
     from torch.func import functional_call, stack_module_state, vmap
 
     from egospeedup.display import progress_bar
