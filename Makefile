@@ -53,15 +53,19 @@ demo: install
 	@echo "demo outputs in $(OUT)/ (table: $(OUT)/eval/table.md); $$(( $$(date +%s) - $$(cat $(OUT)/.t0) )) s"
 
 TASK ?= block
-STEPS ?= 6000
+# Training steps per task (batch 256): Rope's Nominal was still underfitting at 6 000
+# (69/100 closed loop; 85/100 with 12 000, README "Measured closed-loop results").
+STEPS_block := 6000
+STEPS_rope := 12000
+STEPS ?= $(or $(STEPS_$(TASK)),6000)
 TRIALS ?= 50
 SEEDS ?= --seed 0 --seed 1
 JOBS ?= 2
 RUNS ?= runs/$(TASK)
 
-# Nominal, Global 2x and EgoSpeedUp for one task: every method with 2 training seeds, the
-# six policies in JOBS training processes side by side (one thread each), then 50 held-out configurations x 2 training
-# seeds = 100 paired trials per method.
+# Nominal, Global 2x and EgoSpeedUp for one task: every method with 2 training seeds and
+# the task's STEPS, the six policies in JOBS training processes side by side (one thread
+# each), then 50 held-out configurations x 2 training seeds = 100 paired trials per method.
 experiment: install
 	@mkdir -p $(RUNS)
 	@date +%s > $(RUNS)/.t0
