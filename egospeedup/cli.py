@@ -962,6 +962,11 @@ _VALIDATOR_WORDING = (
     ("Value error, ", ""),
     ("Input should be greater than or equal to ", "expected a number >= "),
     ("Input should be less than or equal to ", "expected a number <= "),
+    (
+        "Input should be a valid integer, unable to parse string as an integer",
+        "expected an integer",
+    ),
+    ("Input should be a valid number, unable to parse string as a number", "expected a number"),
 )
 """typer 0.29 validates options with pydantic and passes its wording through."""
 

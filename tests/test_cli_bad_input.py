@@ -241,3 +241,5 @@ def test_option_errors_in_the_tools_words(tmp_path, cli, robot_file):
     rc, _, err = cli("eval", tmp_path / "r", "--flow-steps", "0")
     assert rc == 2 and "expected a number >= 1" in err and "Input should" not in err
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / "r").exists()
+    rc, _, err = cli("train", robot_file, "-o", tmp_path / "r", "--steps", "1.5")
+    assert rc == 2 and "'--steps': expected an integer" in err and "Input should" not in err
