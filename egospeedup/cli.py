@@ -10,6 +10,7 @@ Heavy libraries are imported inside the commands that need them, so ``--help``,
 from __future__ import annotations
 
 import inspect
+import re
 import sys
 from collections.abc import Sequence
 from enum import Enum
@@ -17,11 +18,53 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from typer.core import TyperArgument, TyperCommand, TyperGroup
 
 from egospeedup import __version__
 from egospeedup.errors import EgoSpeedupError, UsageError
 
+class _Argument(TyperArgument):
+    """A positional argument shown as most command lines show one: ``DATA...`` (or
+    ``[RUNS]...`` when optional) in the usage line and ``<path>...`` in the help table,
+    where typer prints ``{data}...`` and ``<list[Path]>``."""
+
+    def _usage_display_name(self) -> str:
+        name = (self.metavar or self.name or "").upper()
+        return (name if self.required else f"[{name}]") + ("..." if self.nargs != 1 else "")
+
+    def display_type_rich(self, ctx) -> str | None:
+        shown = super().display_type_rich(ctx)
+        many = re.fullmatch(r"<list\[(\w+)\]>", shown or "")
+        return f"<{many.group(1).lower()}>..." if many else shown
+
+
+class _Help:
+    """What every command's help shares: arguments as :class:`_Argument`, and ``--help``
+    without the ``<bool>`` placeholder that a flag does not take."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        for p in self.params:
+            if type(p) is TyperArgument:
+                p.__class__ = _Argument
+
+    def get_help_option(self, ctx):
+        opt = super().get_help_option(ctx)
+        if opt is not None:
+            opt.metavar = ""
+        return opt
+
+
+class _Command(_Help, TyperCommand):
+    pass
+
+
+class _Group(_Help, TyperGroup):
+    pass
+
+
 app = typer.Typer(
+    cls=_Group,
     name="egospeedup",
     help="Transfer the phase-wise tempo of human demonstrations to robot demonstrations "
     "(EgoSpeedUp), so that a behaviour-cloning policy learns to work faster.",
@@ -78,7 +121,7 @@ RobotPhases = Annotated[
 ]
 
 
-@app.command()
+@app.command(cls=_Command)
 def tempo(
     robot: RobotFile,
     human: Annotated[
@@ -182,7 +225,7 @@ def tempo(
         typer.echo(f"wrote {plot}")
 
 
-@app.command()
+@app.command(cls=_Command)
 def retime(
     robot: RobotFile,
     output: Annotated[
@@ -269,7 +312,7 @@ def retime(
         typer.echo(s.warning, err=True)
 
 
-@app.command()
+@app.command(cls=_Command)
 def entropy(
     proxy: Annotated[
         Path,
@@ -332,7 +375,7 @@ class TaskName(str, Enum):
     rope = "rope"
 
 
-@app.command()
+@app.command(cls=_Command)
 def segment(
     robot: RobotFile,
     output: Annotated[
@@ -399,7 +442,7 @@ def segment(
     )
 
 
-@app.command()
+@app.command(cls=_Command)
 def collect(
     task: Annotated[TaskName, typer.Option(help="Which task to demonstrate.")],
     output: Annotated[
@@ -478,7 +521,7 @@ class Precision(str, Enum):
     bf16 = "bf16"
 
 
-@app.command()
+@app.command(cls=_Command)
 def train(
     data: Annotated[
         list[Path],
@@ -673,7 +716,7 @@ def train(
     )
 
 
-@app.command("eval")
+@app.command("eval", cls=_Command)
 def eval_(
     runs: Annotated[
         list[Path] | None,
@@ -843,7 +886,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
 
 
-@app.command("import-lerobot")
+@app.command("import-lerobot", cls=_Command)
 def import_lerobot_(
     dataset: Annotated[
         Path,
@@ -879,7 +922,7 @@ def import_lerobot_(
     )
 
 
-@app.command("export-lerobot")
+@app.command("export-lerobot", cls=_Command)
 def export_lerobot_(
     retimed: Annotated[
         Path, typer.Argument(help="A retimed file from `egospeedup retime`.", show_default=False)
@@ -915,7 +958,7 @@ def export_lerobot_(
     )
 
 
-@app.command()
+@app.command(cls=_Command)
 def report(
     evals: Annotated[
         list[Path],

@@ -233,8 +233,19 @@ def test_help_reads_and_light_imports(tmp_path, robot_file, human_file):
             [sys.executable, "-m", "egospeedup", *args, "--help"], capture_output=True, text=True
         )
         assert res.returncode == 0 and "Usage" in res.stdout
-        # repeatable options show their element type, not a Python type
-        assert not [ln for ln in res.stdout.splitlines() if "--" in ln and "list[" in ln], args
+        # options and arguments show their element type, not a Python type; flags take no
+        # value; the usage line names arguments in capitals, without typer's braces
+        assert "list[" not in res.stdout and "<bool>" not in res.stdout, args
+        usage = next(ln for ln in res.stdout.splitlines() if "Usage" in ln)
+        assert "{" not in usage and "}" not in usage, usage
+    usage = subprocess.run(
+        [sys.executable, "-m", "egospeedup", "train", "--help"], capture_output=True, text=True
+    ).stdout
+    assert "train [OPTIONS] DATA..." in usage and "<path>..." in usage
+    usage = subprocess.run(
+        [sys.executable, "-m", "egospeedup", "eval", "--help"], capture_output=True, text=True
+    ).stdout
+    assert "eval [OPTIONS] [RUNS]..." in usage
 
 
 def test_retime_link_writes_links_and_reports_a_moved_source(tmp_path, human_file, cli):
