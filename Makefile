@@ -53,11 +53,9 @@ demo: install
 	@echo "demo outputs in $(OUT)/ (table: $(OUT)/eval/table.md); $$(( $$(date +%s) - $$(cat $(OUT)/.t0) )) s"
 
 TASK ?= block
-# Training steps per task (batch 256): Rope's Nominal was still underfitting at 6 000
-# (69/100 closed loop; 85/100 with 12 000, README "Measured closed-loop results").
-STEPS_block := 6000
-STEPS_rope := 12000
-STEPS ?= $(or $(STEPS_$(TASK)),6000)
+# Training steps (batch 256): the task's budget, defined once in
+# egospeedup.policy.config.TASK_STEPS (Block 6 000, Rope 12 000); STEPS=N overrides it.
+STEPS ?= $(shell $(PY) -c "from egospeedup.policy.config import TASK_STEPS as s; print(s['$(TASK)'])")
 TRIALS ?= 50
 SEEDS ?= --seed 0 --seed 1
 JOBS ?= 2
@@ -111,9 +109,10 @@ clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache *.egg-info
 
 PAPER ?= runs/paper
-PAPER_STEPS ?= 6000
+PAPER_STEPS ?=
 
 # The paper's Table I and II on both tasks: every method x 2 training seeds, 50 held-out
-# configurations each. Resumable: run it again and it skips every finished step.
+# configurations each, at each task's budget (TASK_STEPS; PAPER_STEPS=N for one budget).
+# Resumable: run it again and it skips every finished step.
 paper: install
-	$(PY) -m egospeedup.paper --out $(PAPER) --steps $(PAPER_STEPS) --trials $(TRIALS) --jobs $(JOBS)
+	$(PY) -m egospeedup.paper --out $(PAPER) $(if $(PAPER_STEPS),--steps $(PAPER_STEPS)) --trials $(TRIALS) --jobs $(JOBS)

@@ -31,6 +31,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from egospeedup.policy.config import TASK_STEPS
 from egospeedup.sim.constants import TASK_NAMES
 
 TEMPOS = {  # tempo table -> extra options of `egospeedup tempo`
@@ -107,18 +108,19 @@ def build_plan(
     tasks: list[str],
     *,
     data: Path,
-    steps: int,
+    steps: dict[str, int],
     seeds: list[int],
     trials: int,
     workers: int,
     jobs: int,
 ) -> Plan:
-    """Every step of the comparison, each marked done where its outputs are complete."""
+    """Every step of the comparison, each marked done where its outputs are complete;
+    ``steps`` is the training budget per task."""
     exe = [sys.executable, "-m", "egospeedup"]
     plan = Plan()
     seed_opts = [x for s in seeds for x in ("--seed", str(s))]
     for task in tasks:
-        d = out / task
+        d, budget = out / task, steps[task]
         robot, human = data / task / "robot.h5", data / task / "human.csv"
         for name, opts in TEMPOS.items():
             p = d / f"{name}.csv"
@@ -129,7 +131,7 @@ def build_plan(
                 p.is_file(),
             )
         proxy = d / "proxy"
-        ok, started = _trained(proxy, steps, [0])
+        ok, started = _trained(proxy, budget, [0])
         plan.add(
             f"{task}: DemoSpeedup proxy (H={PROXY_HORIZON})",
             [
@@ -139,7 +141,7 @@ def build_plan(
                 "-o",
                 str(proxy),
                 "--steps",
-                str(steps),
+                str(budget),
                 "--horizon",
                 str(PROXY_HORIZON),
                 "--seed",
@@ -179,10 +181,10 @@ def build_plan(
         pol = d / "policies"
         fresh, partial = [], []
         for m in RETIMED:
-            ok, started = _trained(pol / m, steps, seeds)
+            ok, started = _trained(pol / m, budget, seeds)
             if not ok:
                 (partial if started else fresh).append(m)
-        common = ["--steps", str(steps), *seed_opts, "--jobs", str(jobs), "--threads", str(jobs)]
+        common = ["--steps", str(budget), *seed_opts, "--jobs", str(jobs), "--threads", str(jobs)]
         for group, resume in ((fresh, False), (partial, True)):
             if group:
                 plan.add(
@@ -195,7 +197,7 @@ def build_plan(
         if not fresh and not partial:
             plan.add(f"{task}: train the retimed methods", [], [pol], True)
         for m, opts in TRAINED.items():
-            ok, started = _trained(pol / m, steps, seeds)
+            ok, started = _trained(pol / m, budget, seeds)
             plan.add(
                 f"{task}: train {m}",
                 [*exe, "train", str(robot), "-o", str(pol / m), *opts, *common]
@@ -235,7 +237,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("runs/paper"))
     ap.add_argument("--data", type=Path, default=Path("data"))
     ap.add_argument("--task", action="append", choices=TASK_NAMES, help="default: every task")
-    ap.add_argument("--steps", type=int, default=6000)
+    ap.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="training steps for every task (default: the per-task budget, "
+        + ", ".join(f"{t} {n}" for t, n in TASK_STEPS.items())
+        + ")",
+    )
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--workers", type=int, default=2)
@@ -249,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
             a.out,
             tasks,
             data=a.data,
-            steps=a.steps,
+            steps={t: a.steps or TASK_STEPS[t] for t in tasks},
             seeds=a.seeds,
             trials=a.trials,
             workers=a.workers,

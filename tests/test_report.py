@@ -104,7 +104,13 @@ def test_report_command_merges_per_method_evals(tmp_path, cli):
 def test_paper_plan_skips_what_is_done(tmp_path):
     from egospeedup.paper import build_plan
 
-    kw = dict(data=tmp_path / "data", steps=10, seeds=[0, 1], trials=5, workers=1, jobs=1)
+    kw = dict(data=tmp_path / "data", steps={"block": 10, "rope": 20}, seeds=[0, 1], trials=5)
+    kw |= dict(workers=1, jobs=1)
+    both = build_plan(tmp_path / "p", ["block", "rope"], **kw)
+    for task, n in (("block", "10"), ("rope", "20")):  # each task trains at its own budget
+        trains = [s.argv for s in both.steps if s.name.startswith(f"{task}: train")]
+        assert len(trains) == 3, trains  # the retimed methods, SpeedAug, AutoSpeed
+        assert all(a[a.index("--steps") + 1] == n for a in trains)
     plan = build_plan(tmp_path / "p", ["block"], **kw)
     assert not any(s.done for s in plan.steps)
     names = [s.name for s in plan.steps]

@@ -5,6 +5,12 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 
 
+TASK_STEPS: dict[str, int] = {"block": 6_000, "rope": 12_000}
+"""The experiment budget per simulated task, in optimiser steps at batch 256 (``make
+experiment`` and ``make paper``): Rope's Nominal still underfitted at 6 000 (69/100 closed
+loop against 85/100 at 12 000, README "Measured closed-loop results")."""
+
+
 @dataclass
 class TrainConfig:
     """Everything that determines a training run (saved to ``config.json``)."""
