@@ -23,6 +23,7 @@ from typer.core import TyperArgument, TyperCommand, TyperGroup
 from egospeedup import __version__
 from egospeedup.errors import EgoSpeedupError, UsageError
 
+
 class _Argument(TyperArgument):
     """A positional argument shown as most command lines show one: ``DATA...`` (or
     ``[RUNS]...`` when optional) in the usage line and ``<path>...`` in the help table,

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields
 
-
 TASK_STEPS: dict[str, int] = {"block": 6_000, "rope": 12_000}
 """The experiment budget per simulated task, in optimiser steps at batch 256 (``make
 experiment`` and ``make paper``): Rope's Nominal still underfitted at 6 000 (69/100 closed
