@@ -28,10 +28,20 @@ def format_table(header: Sequence[str], rows: Sequence[Sequence[object]], title:
 
 
 class _LineProgress:
-    """Progress for logs: one line on stderr every ``step`` percent (no terminal needed)."""
+    """Progress for logs: one line on stderr every ``step`` percent (no terminal needed).
 
-    def __init__(self, total: int, desc: str, unit: str, step: int = 10) -> None:
+    Like tqdm's ``delay``, nothing is printed during the first ``delay`` seconds, so work
+    that ends sooner (a retime of a small file) leaves the log clean; ``clock`` is the time
+    source (seconds), for tests."""
+
+    def __init__(
+        self, total: int, desc: str, unit: str, step: int = 10, delay: float = 2.0, clock=None
+    ) -> None:
+        import time
+
         self.total, self.desc, self.unit, self.step = max(total, 1), desc, unit, step
+        self.clock = clock or time.monotonic
+        self.start, self.delay = self.clock(), delay
         self.n = 0
         self._next = step
 
@@ -41,7 +51,8 @@ class _LineProgress:
         self.n += k
         pct = 100 * self.n // self.total
         if pct >= self._next or self.n == self.total:
-            print(f"{self.desc}: {self.n}/{self.total} {self.unit}s ({pct}%)", file=sys.stderr)
+            if self.clock() - self.start >= self.delay:
+                print(f"{self.desc}: {self.n}/{self.total} {self.unit}s ({pct}%)", file=sys.stderr)
             while self._next <= pct:
                 self._next += self.step
 

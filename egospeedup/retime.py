@@ -336,7 +336,7 @@ def retime_file(
         inputs["labels"] = file_record(labels_path)
     provenance = run_record("retime", config, inputs)
 
-    from tqdm import tqdm
+    from egospeedup.display import progress_bar
 
     total_steps, tempo_sum, pad_sum = 0, 0.0, 0
     episodes = {e.name: e for e in index.episodes}
@@ -348,11 +348,12 @@ def retime_file(
             _linked_copy(robot_path, tmp)
         else:
             copy_file(robot_path, tmp)
-        with h5py.File(tmp, "r+") as fout:
+        with (
+            h5py.File(tmp, "r+") as fout,
+            progress_bar(len(index.names), "retime", "ep", progress) as bar,
+        ):
             dout = fout["data"]
-            for name in tqdm(
-                index.names, desc="retime", unit="ep", disable=not progress, leave=False
-            ):
+            for name in index.names:
                 ep, gout = episodes[name], dout[name]
                 for key in RETIME_KEYS:  # re-retiming a retimed file replaces its chunks
                     if key in gout:
@@ -368,6 +369,7 @@ def retime_file(
                 total_steps += ep.length
                 tempo_sum += float(v.sum())
                 pad_sum += int(pad.sum())
+                bar.update(1)
             dout.attrs["retime_method"] = method
             dout.attrs["retime_horizon"] = horizon
             dout.attrs["retime_factor"] = float(factor) if factor is not None else float("nan")

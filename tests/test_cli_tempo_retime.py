@@ -279,3 +279,31 @@ def test_example_data_has_the_robomimic_layout():
         assert names == sorted(d)
         g = d["demo_0"]
         np.testing.assert_array_equal(g["next_obs/joint_pos"][:-1], g["obs/joint_pos"][1:])
+
+
+def test_progress_lines_for_logs_after_a_delay(capsys):
+    from egospeedup.display import _LineProgress
+
+    now = [0.0]
+    bar = _LineProgress(20, "work", "ep", clock=lambda: now[0])
+    for _ in range(4):  # 20 % done within the delay: quiet
+        bar.update(1)
+    assert capsys.readouterr().err == ""
+    now[0] = 5.0
+    for _ in range(16):
+        bar.update(1)
+    lines = capsys.readouterr().err.splitlines()
+    assert lines == [f"work: {n}/20 eps ({5 * n}%)" for n in (6, 8, 10, 12, 14, 16, 18, 20)]
+
+
+def test_retime_without_a_terminal_prints_no_bar(tmp_path, robot_file):
+    out = tmp_path / "r.h5"
+    argv = ["retime", str(robot_file), "--factor", "2", "-o", str(out)]
+    res = subprocess.run(
+        [sys.executable, "-m", "egospeedup", *argv],
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 0, res.stderr
+    assert "\r" not in res.stderr and "|" not in res.stderr, res.stderr  # no tqdm in logs
+    assert out.is_file()
