@@ -267,6 +267,14 @@ def test_autospeed_trains_resumes_and_acts(tmp_path, cli):
     rc, _, err = cli(*args, "--steps", 12, "--resume")
     assert rc == 0, err
     assert torch.load(tmp_path / "auto" / "checkpoint.pt", weights_only=True)["step"] == 12
+    # the ratio head's tempo at every recorded step, for report's tempo figure
+    with h5py.File(tmp_path / "auto" / "ratio_tempo.h5") as f, h5py.File(src) as g:
+        assert sorted(f["data"]) == sorted(g["data"])
+        for name in g["data"]:
+            v = f["data"][name]["tempo"][()]
+            assert v.shape == (len(g["data"][name]["actions"]),)
+            assert np.all((v >= 0.8 - 1e-9) & (v <= 2.2 + 1e-9))
+            assert np.allclose(np.round(v * 10), v * 10)  # on the 0.1 grid
     pol = Policy(tmp_path / "auto")
     with h5py.File(src) as f:
         obs = {k: f["data/demo_0/obs"][k][0] for k in pol.obs_keys}

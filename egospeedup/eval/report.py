@@ -442,9 +442,12 @@ paper's description."""
 
 def tempo_sources(e: Evaluation) -> dict[str, Path | tuple[float, float]]:
     """Each method's training data, found through its runs' config.json: a retimed file
-    (its ``tempo``), or SpeedAug's range; methods trained on a plain file are left out
-    (tempo 1, the dashed line)."""
+    (its ``tempo``), SpeedAug's range, or AutoSpeed's ratio-head tempo
+    (:data:`egospeedup.policy.checkpoint.RATIO_TEMPO`, written when its training ends);
+    methods trained on a plain file are left out (tempo 1, the dashed line)."""
     import h5py
+
+    from egospeedup.policy.checkpoint import RATIO_TEMPO
 
     d = json.loads(e.path.read_text(encoding="utf-8"))
     out: dict[str, Path | tuple[float, float]] = {}
@@ -460,6 +463,10 @@ def tempo_sources(e: Evaluation) -> dict[str, Path | tuple[float, float]]:
         aug = cfg.get("train", {}).get("speed_aug")
         if aug:
             out[label] = (float(aug[0]), float(aug[1]))
+            continue
+        if cfg.get("train", {}).get("autospeed"):
+            if (cfg_path.parent / RATIO_TEMPO).is_file():
+                out[label] = cfg_path.parent / RATIO_TEMPO
             continue
         data = Path(cfg.get("data", {}).get("path", ""))
         try:

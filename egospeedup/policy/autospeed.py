@@ -29,6 +29,7 @@ experiment config), scaled to this tool's step budget.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -124,3 +125,41 @@ class RatioHead(nn.Module):
 
     def forward(self, feature: torch.Tensor) -> torch.Tensor:
         return self.net(feature)
+
+
+@torch.no_grad()
+def write_ratio_tempo(run_dir: str | Path, data_path: str | Path) -> Path:
+    """The trained ratio head's tempo ``v_hat = V[argmax head(feature)]`` at every step of
+    every demonstration of ``data_path`` (the EMA weights; the observation history of
+    training, the first step repeated at an episode's start), written to
+    ``run_dir/ratio_tempo.h5`` as ``/data/<demo>/tempo`` (T,), the layout of a retimed
+    file's tempo, so that ``report``'s tempo figure draws AutoSpeed's state-dependent tempo
+    beside the others. The policy does not use it to act (its chunks run at the nominal rate).
+    """
+    import h5py
+
+    from egospeedup.atomic import atomic_output
+    from egospeedup.policy.checkpoint import RATIO_TEMPO, load_checkpoint
+    from egospeedup.policy.policy import Policy
+
+    run_dir = Path(run_dir)
+    pol, ck = Policy(run_dir), load_checkpoint(run_dir)
+    tempos = candidate_tempos(*pol.cfg.autospeed)
+    head = RatioHead(pol.model.d, len(tempos))
+    head.load_state_dict(ck["ratio_ema"])
+    head.eval()
+    S = pol.obs_steps
+    out = run_dir / RATIO_TEMPO
+    with h5py.File(data_path, "r") as src, atomic_output(out) as tmp, h5py.File(tmp, "w") as dst:
+        for name, g in src["data"].items():
+            T = len(g["actions"])
+            x = np.concatenate(
+                [np.asarray(g["obs"][k][()], np.float32).reshape(T, -1) for k in pol.obs_keys], 1
+            )
+            t = np.arange(T)
+            hist = np.stack([np.maximum(t - (S - 1 - s), 0) for s in range(S)], axis=1)
+            obs = pol.obs_norm.encode(torch.from_numpy(x[hist]), pol.cfg.obs_clip)
+            v = tempos[head(pol.model.encode(obs).mean(dim=1)).argmax(1).numpy()]
+            dst.create_dataset(f"data/{name}/tempo", data=v.astype(np.float64))
+        dst["data"].attrs["retime_method"] = "autospeed"
+    return out

@@ -176,6 +176,7 @@ def train_autospeed(m, model, ema, resume: bool, progress: bool, stop_after, n_p
         save()
     if step == cfg.steps:
         _plot_loss(m.run_dir / "loss.png", m.log_rows)
+        AS.write_ratio_tempo(m.run_dir, m.spec.data_path)
     return TrainResult(m.run_dir, step, last, val, sps, n_params, interrupted)
 
 
