@@ -281,6 +281,7 @@ def entropy_file(
     from egospeedup.atomic import atomic_output, check_output_path
     from egospeedup.display import progress_bar
     from egospeedup.episodes import open_robot_file, read_actions, read_robot_index
+    from egospeedup.policy.dataset import history_indices
     from egospeedup.policy.policy import Policy
     from egospeedup.provenance import file_record, run_record, to_json
 
@@ -320,8 +321,7 @@ def entropy_file(
                     ],
                     axis=1,
                 )
-                t = np.arange(ep.length)
-                hist_idx = np.stack([np.maximum(t - (S - 1 - s), 0) for s in range(S)], 1)
+                hist_idx = history_indices(ep.length, S)
                 chunks = np.concatenate(
                     [
                         policy.sample_chunks(vec[hist_idx[i : i + batch]], samples)

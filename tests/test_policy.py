@@ -453,3 +453,11 @@ def test_sigterm_saves_the_checkpoints_like_ctrl_c(tmp_path, jobs):
     for r in runs:
         ck = torch.load(r / "checkpoint.pt", weights_only=True)
         assert ck["step"] < 1000000  # saved on the signal (no periodic save this early)
+
+
+def test_history_indices_by_hand():
+    from egospeedup.policy.dataset import history_indices
+
+    assert history_indices(4, 2).tolist() == [[0, 0], [0, 1], [1, 2], [2, 3]]
+    assert history_indices(2, 3).tolist() == [[0, 0, 0], [0, 0, 1]]
+    assert history_indices(3, 1).tolist() == [[0], [1], [2]]

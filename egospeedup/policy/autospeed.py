@@ -140,6 +140,7 @@ def write_ratio_tempo(run_dir: str | Path, data_path: str | Path) -> Path:
 
     from egospeedup.atomic import atomic_output
     from egospeedup.policy.checkpoint import RATIO_TEMPO, load_checkpoint
+    from egospeedup.policy.dataset import history_indices
     from egospeedup.policy.policy import Policy
 
     run_dir = Path(run_dir)
@@ -148,7 +149,6 @@ def write_ratio_tempo(run_dir: str | Path, data_path: str | Path) -> Path:
     head = RatioHead(pol.model.d, len(tempos))
     head.load_state_dict(ck["ratio_ema"])
     head.eval()
-    S = pol.obs_steps
     out = run_dir / RATIO_TEMPO
     with h5py.File(data_path, "r") as src, atomic_output(out) as tmp, h5py.File(tmp, "w") as dst:
         for name, g in src["data"].items():
@@ -156,8 +156,7 @@ def write_ratio_tempo(run_dir: str | Path, data_path: str | Path) -> Path:
             x = np.concatenate(
                 [np.asarray(g["obs"][k][()], np.float32).reshape(T, -1) for k in pol.obs_keys], 1
             )
-            t = np.arange(T)
-            hist = np.stack([np.maximum(t - (S - 1 - s), 0) for s in range(S)], axis=1)
+            hist = history_indices(T, pol.obs_steps)
             obs = pol.obs_norm.encode(torch.from_numpy(x[hist]), pol.cfg.obs_clip)
             v = tempos[head(pol.model.encode(obs).mean(dim=1)).argmax(1).numpy()]
             dst.create_dataset(f"data/{name}/tempo", data=v.astype(np.float64))

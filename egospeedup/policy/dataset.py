@@ -68,6 +68,13 @@ class ChunkData:
         return np.nonzero(~is_val)[0], np.nonzero(is_val)[0]
 
 
+def history_indices(length: int, obs_steps: int) -> np.ndarray:
+    """(T, S) int indices of the S observation steps that the policy sees at each step t of
+    a T-step episode: ``[t - S + 1, ..., t]``, the first step repeated before the start."""
+    t = np.arange(length)
+    return np.stack([np.maximum(t - (obs_steps - 1 - s), 0) for s in range(obs_steps)], axis=1)
+
+
 def default_obs_keys(obs: h5py.Group) -> list[str]:
     """Every observation with one vector per step (datasets of shape (T, D) or (T,))."""
     return sorted(k for k, v in obs.items() if isinstance(v, h5py.Dataset) and v.ndim in (1, 2))
@@ -176,11 +183,7 @@ def load_chunk_data(
                     raise InputError(
                         path, where, f"{label} contain NaN or infinite values (first at step {t})"
                     )
-            t = np.arange(T)
-            hist = (
-                np.stack([np.maximum(t - (obs_steps - 1 - s), 0) for s in range(obs_steps)], axis=1)
-                + offset
-            )
+            hist = history_indices(T, obs_steps) + offset
             obs_parts.append(o)
             chunk_parts.append(c)
             valid_parts.append(~pad)
