@@ -397,7 +397,7 @@ def plot_tempo_progress(
 
     from egospeedup.plots import save_figure
 
-    fig, axes = plt.subplots(1, len(files), figsize=(5.5 * len(files), 3.8), squeeze=False)
+    fig, axes = plt.subplots(1, len(files), figsize=(7.0 * len(files), 3.8), squeeze=False)
     centers = (np.arange(bins) + 0.5) / bins
     for ax, (task, methods) in zip(axes[0], files.items()):
         for m, src in methods.items():
@@ -422,9 +422,9 @@ def plot_tempo_progress(
         ax.axhline(1.0, color="black", lw=0.7, ls="--")
         ax.set_xlabel("normalised demonstration progress")
         ax.set_ylabel("tempo v (mean over episodes)")
-        ax.set_title(f"{task}: target tempo per method")
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=8)
+        ax.set_title(f"{task}: tempo per method")
+        if ax.get_legend_handles_labels()[0]:  # beside the axes: no curve hidden under it
+            ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
     return save_figure(fig, path, dpi=110)
 
