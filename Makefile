@@ -54,8 +54,10 @@ demo: install
 
 TASK ?= block
 # Training steps (batch 256): the task's budget, defined once in
-# egospeedup.policy.config.TASK_STEPS (Block 6 000, Rope 12 000); STEPS=N overrides it.
-STEPS ?= $(shell $(PY) -c "from egospeedup.policy.config import TASK_STEPS as s; print(s['$(TASK)'])")
+# egospeedup.policy.config.TASK_STEPS (Block 6 000, Rope 12 000), read once when the
+# recipe runs (after install); STEPS=N overrides it.
+STEPS ?= $(eval STEPS := $(shell $(PY) -c "import sys; from egospeedup.policy.config import TASK_STEPS as s; \
+	t = '$(TASK)'; print(s[t]) if t in s else sys.exit(f'make: unknown TASK={t}; expected one of: {\", \".join(s)}')"))$(STEPS)
 TRIALS ?= 50
 SEEDS ?= --seed 0 --seed 1
 JOBS ?= 2
@@ -65,6 +67,7 @@ RUNS ?= runs/$(TASK)
 # the task's STEPS, the six policies in JOBS training processes side by side (one thread
 # each), then 50 held-out configurations x 2 training seeds = 100 paired trials per method.
 experiment: install
+	@test -n "$(STEPS)" || exit 2
 	@mkdir -p $(RUNS)
 	@date +%s > $(RUNS)/.t0
 	$(BIN)/egospeedup tempo data/$(TASK)/robot.h5 data/$(TASK)/human.csv -o $(RUNS)/tempo.csv --plot $(RUNS)/tempo.png

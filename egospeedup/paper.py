@@ -258,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
             a.out,
             tasks,
             data=a.data,
-            steps={t: a.steps or TASK_STEPS[t] for t in tasks},
+            steps={t: TASK_STEPS[t] if a.steps is None else a.steps for t in tasks},
             seeds=a.seeds,
             trials=a.trials,
             workers=a.workers,
@@ -289,4 +289,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    try:
+        raise SystemExit(main())
+    except BrokenPipeError:  # `--dry-run | head`: the reader has what it wanted
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        raise SystemExit(0) from None

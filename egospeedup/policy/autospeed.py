@@ -29,6 +29,7 @@ experiment config), scaled to this tool's step budget.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -128,37 +129,43 @@ class RatioHead(nn.Module):
 
 
 @torch.no_grad()
-def write_ratio_tempo(run_dir: str | Path, data_path: str | Path) -> Path:
-    """The trained ratio head's tempo ``v_hat = V[argmax head(feature)]`` at every step of
-    every demonstration of ``data_path`` (the EMA weights; the observation history of
-    training, the first step repeated at an episode's start), written to
-    ``run_dir/ratio_tempo.h5`` as ``/data/<demo>/tempo`` (T,), the layout of a retimed
-    file's tempo, so that ``report``'s tempo figure draws AutoSpeed's state-dependent tempo
-    beside the others. The policy does not use it to act (its chunks run at the nominal rate).
+def write_ratio_tempo(
+    path: str | Path,
+    data_path: str | Path,
+    model: nn.Module,
+    head: RatioHead,
+    obs_norm,
+    obs_keys: Sequence[str],
+    obs_steps: int,
+    obs_clip: float | None,
+    tempo_range: Sequence[float],
+) -> Path:
+    """The ratio head's tempo ``v_hat = V[argmax head(feature)]`` (``V`` the
+    :func:`candidate_tempos` of ``tempo_range``, as in training) at every step of every
+    demonstration of ``data_path``, written to ``path`` as ``/data/<demo>/tempo`` (T,), the
+    layout of a retimed file's tempo, so that ``report``'s tempo figure draws AutoSpeed's
+    state-dependent tempo beside the others. ``model``/``head`` are the trained (EMA)
+    network and ratio head, ``obs_norm`` the run's observation normaliser; the observation
+    history is training's (:func:`egospeedup.policy.dataset.history_indices`). The policy
+    does not use it to act (its chunks run at the nominal rate).
     """
     import h5py
 
     from egospeedup.atomic import atomic_output
-    from egospeedup.policy.checkpoint import RATIO_TEMPO, load_checkpoint
     from egospeedup.policy.dataset import history_indices
-    from egospeedup.policy.policy import Policy
 
-    run_dir = Path(run_dir)
-    pol, ck = Policy(run_dir), load_checkpoint(run_dir)
-    tempos = candidate_tempos(*pol.cfg.autospeed)
-    head = RatioHead(pol.model.d, len(tempos))
-    head.load_state_dict(ck["ratio_ema"])
-    head.eval()
-    out = run_dir / RATIO_TEMPO
-    with h5py.File(data_path, "r") as src, atomic_output(out) as tmp, h5py.File(tmp, "w") as dst:
+    dev = next(model.parameters()).device
+    v_grid = candidate_tempos(*tempo_range)
+    with h5py.File(data_path, "r") as src, atomic_output(path) as tmp, h5py.File(tmp, "w") as dst:
         for name, g in src["data"].items():
             T = len(g["actions"])
             x = np.concatenate(
-                [np.asarray(g["obs"][k][()], np.float32).reshape(T, -1) for k in pol.obs_keys], 1
+                [np.asarray(g["obs"][k][()], np.float32).reshape(T, -1) for k in obs_keys], 1
             )
-            hist = history_indices(T, pol.obs_steps)
-            obs = pol.obs_norm.encode(torch.from_numpy(x[hist]), pol.cfg.obs_clip)
-            v = tempos[head(pol.model.encode(obs).mean(dim=1)).argmax(1).numpy()]
-            dst.create_dataset(f"data/{name}/tempo", data=v.astype(np.float64))
+            obs = obs_norm.encode(
+                torch.from_numpy(x[history_indices(T, obs_steps)]).to(dev), obs_clip
+            )
+            idx = head(model.encode(obs).mean(dim=1)).argmax(1).cpu().numpy()
+            dst.create_dataset(f"data/{name}/tempo", data=v_grid[idx].astype(np.float64))
         dst["data"].attrs["retime_method"] = "autospeed"
-    return out
+    return Path(path)

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from egospeedup.policy import autospeed as AS
-from egospeedup.policy.checkpoint import save_checkpoint
+from egospeedup.policy.checkpoint import RATIO_TEMPO, save_checkpoint
 
 
 def _candidates(m, H: int, device) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -176,7 +176,17 @@ def train_autospeed(m, model, ema, resume: bool, progress: bool, stop_after, n_p
         save()
     if step == cfg.steps:
         _plot_loss(m.run_dir / "loss.png", m.log_rows)
-        AS.write_ratio_tempo(m.run_dir, m.spec.data_path)
+        AS.write_ratio_tempo(
+            m.run_dir / RATIO_TEMPO,
+            m.spec.data_path,
+            ema,
+            head_ema,
+            m.obs_n,
+            m.meta.obs_keys,
+            cfg.obs_steps,
+            cfg.obs_clip,
+            cfg.autospeed,
+        )
     return TrainResult(m.run_dir, step, last, val, sps, n_params, interrupted)
 
 
