@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
+from pathlib import Path
 
 import pytest
 
@@ -210,3 +212,34 @@ def test_trial_plan_pairs_methods():
     same = {(s.config, s.seed): s.sampling_seed for s in specs}
     assert all(s.sampling_seed == same[(s.config, s.seed)] for s in specs)  # same noise
     assert all(s.video_path is None for s in specs)
+
+
+def test_rollout_observer_sees_every_step_and_changes_nothing(tiny_run):
+    from egospeedup.eval.rollout import TrialSpec, rollout
+    from egospeedup.eval.runner import _Worker
+    from egospeedup.sim.tasks import eval_configs
+
+    cfg = EvalConfig("block", trials=1)
+    worker = _Worker("block", [[str(tiny_run / "run")]], cfg)
+    spec = TrialSpec(0, 0, 0, eval_configs("block", 1)[0], 0)
+    seen = []
+    traced = rollout(
+        worker.policies[0][0], worker.env, spec, observer=lambda a, o: seen.append((a, o))
+    )
+    plain = rollout(worker.policies[0][0], worker.env, spec)
+    assert len(seen) == traced.steps and traced.steps > 0
+    assert (traced.success, traced.time, traced.failure, traced.steps) == (
+        plain.success,
+        plain.time,
+        plain.failure,
+        plain.steps,
+    )
+    assert {"gripper", "tcp_pos", "block_rel"} <= set(seen[0][1]) and len(seen[0][0]) == 7
+    # bench/grasp_trace.py's per-trial measurements run on the same trial
+    bench = Path(__file__).resolve().parents[1] / "bench" / "grasp_trace.py"
+    mod_spec = importlib.util.spec_from_file_location("grasp_trace", bench)
+    mod = importlib.util.module_from_spec(mod_spec)
+    mod_spec.loader.exec_module(mod)
+    t = mod.trace_trial(worker.policies[0][0], worker.env, spec)
+    assert t["success"] == plain.success and t["failure"] == plain.failure
+    assert set(t) == {"success", "failure", "flips", "close_h", "close_xy", "settle", "open_lift"}

@@ -38,10 +38,12 @@ class TrialSpec:
         return self.seed * 1_000_003 + self.config
 
 
-def rollout(policy, env, spec: TrialSpec, video=None) -> ClosedLoopTrial:
+def rollout(policy, env, spec: TrialSpec, video=None, observer=None) -> ClosedLoopTrial:
     """Run ``spec`` with ``policy`` (a :class:`egospeedup.policy.policy.Policy`) in ``env``
     (a :class:`egospeedup.sim.env.UR5eEnv` of the task); ``video``, when given, captures
-    every control step (rendering only reads the state)."""
+    every control step (rendering only reads the state). ``observer``, when given, is
+    called after every control step as ``observer(action, obs)`` (the executed action and
+    the observation it led to); it must only read them (``bench/grasp_trace.py``)."""
     policy.reset(seed=spec.sampling_seed)
     obs = env.reset_to(spec.config_dict)
     if video is not None:
@@ -59,6 +61,8 @@ def rollout(policy, env, spec: TrialSpec, video=None) -> ClosedLoopTrial:
         k += 1
         t_inf += t1 - t0
         t_phys += time.perf_counter() - t1
+        if observer is not None:
+            observer(action, obs)
         if video is not None:
             video.capture(env.data)
         if env.has_nan():
