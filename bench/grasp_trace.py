@@ -16,7 +16,14 @@ opening, the TCP height and the base block's position relative to the TCP. Per t
 
 Nothing here changes a trial: the observer only reads (``rollout(observer=...)``).
 
+With ``--data RETIMED.h5 ...`` it measures the same in the training targets instead: for
+every window that starts before (or at) the close command and whose chunk reaches both
+the close and the lift (the start of the place phase), the number of chunk entries between
+the two (Eq. 2's source steps t + (j+1) v - 1 at the window's tempo v), by the phase the
+window starts in (the grasp phase begins at the close); the recorded hold is 13 steps.
+
     .venv/bin/python bench/grasp_trace.py RUN_DIR [RUN_DIR ...] [--trials 50] [--seed 0]
+    .venv/bin/python bench/grasp_trace.py --data nominal.h5 egospeedup.h5
 """
 
 from __future__ import annotations
@@ -79,6 +86,32 @@ def trace_trial(policy, env, spec: TrialSpec) -> dict:
     return out
 
 
+def target_gaps(path: Path) -> dict[str, np.ndarray]:
+    """Close-to-lift gaps (chunk entries) of the windows of a retimed Block file, by the
+    phase their start lies in (see the module docstring)."""
+    import h5py
+
+    gaps: dict[str, list[int]] = {}
+    with h5py.File(path, "r") as f:
+        names = [str(n) for n in f["data"].attrs["phase_names"]]
+        for demo in f["data"].values():
+            b = demo.attrs["phase_boundaries"]
+            v = demo["tempo"][:]
+            close = int(
+                np.argmax(demo["actions"][:, C.GRIPPER_ACTION] >= C.GRIPPER_CLOSED_THRESHOLD)
+            )
+            lift = int(b[2])
+            horizon = demo["action_chunks"].shape[1]
+            for t in range(close + 1):  # the windows before the close, and the one at it
+                src = t + (np.arange(horizon) + 1) * v[t] - 1
+                if src[-1] >= lift:
+                    phase = names[int(np.searchsorted(b, t, side="right")) - 1]
+                    gaps.setdefault(phase, []).append(
+                        int(np.argmax(src >= lift)) - int(np.argmax(src >= close))
+                    )
+    return {k: np.asarray(x) for k, x in gaps.items()}
+
+
 def _fmt(x: np.ndarray) -> str:
     x = x[~np.isnan(x)]
     if x.size == 0:
@@ -88,10 +121,21 @@ def _fmt(x: np.ndarray) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("runs", type=Path, nargs="+")
+    ap.add_argument("runs", type=Path, nargs="*")
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0, help="sampling seed (as eval --seeds)")
+    ap.add_argument("--data", type=Path, nargs="+", help="retimed Block files instead of runs")
     args = ap.parse_args()
+    if args.data:
+        print("close-to-lift gap in the training chunks (entries): median [p10, p90]; windows")
+        for path in args.data:
+            for phase, g in target_gaps(path).items():
+                print(
+                    f"{path.stem:<14} windows starting in {phase:<9} {_fmt(g.astype(float))}  {g.size:5d}"
+                )
+        return
+    if not args.runs:
+        ap.error("give run directories, or --data FILES")
     config = EvalConfig("block", trials=args.trials, seeds=(args.seed,))
     methods = [expand_method(r) for r in args.runs]
     worker = _Worker("block", [[str(x) for x in m.runs] for m in methods], config)

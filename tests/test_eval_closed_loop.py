@@ -236,10 +236,39 @@ def test_rollout_observer_sees_every_step_and_changes_nothing(tiny_run):
     )
     assert {"gripper", "tcp_pos", "block_rel"} <= set(seen[0][1]) and len(seen[0][0]) == 7
     # bench/grasp_trace.py's per-trial measurements run on the same trial
-    bench = Path(__file__).resolve().parents[1] / "bench" / "grasp_trace.py"
-    mod_spec = importlib.util.spec_from_file_location("grasp_trace", bench)
-    mod = importlib.util.module_from_spec(mod_spec)
-    mod_spec.loader.exec_module(mod)
-    t = mod.trace_trial(worker.policies[0][0], worker.env, spec)
+    t = _grasp_trace().trace_trial(worker.policies[0][0], worker.env, spec)
     assert t["success"] == plain.success and t["failure"] == plain.failure
     assert set(t) == {"success", "failure", "flips", "close_h", "close_xy", "settle", "open_lift"}
+
+
+def _grasp_trace():
+    bench = Path(__file__).resolve().parents[1] / "bench" / "grasp_trace.py"
+    spec = importlib.util.spec_from_file_location("grasp_trace", bench)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_grasp_trace_target_gaps_hand_computed(tmp_path):
+    # one episode, close at step 10, lift (place) at 20; tempo 2 in approach, 1 after, H = 16.
+    # Window t = 9: sources 9 + 2(j+1) - 1 = 10 + 2j: close at j = 0, lift at j = 5 -> 5;
+    # every approach window likewise 5 (the two are 10 recorded steps apart); the window
+    # at the close (t = 10, v = 1): sources 10 + j, lift at j = 10 -> 10.
+    import h5py
+    import numpy as np
+
+    T = 40
+    actions = np.zeros((T, 7))
+    actions[10:30, 6] = 1.0
+    path = tmp_path / "r.h5"
+    with h5py.File(path, "w") as f:
+        g = f.create_group("data")
+        g.attrs["phase_names"] = ["approach", "grasp", "place", "release"]
+        d = g.create_group("demo_0")
+        d.attrs["phase_boundaries"] = [0, 10, 20, 30, 40]
+        d["actions"] = actions
+        d["tempo"] = np.where(np.arange(T) < 10, 2.0, 1.0)
+        d["action_chunks"] = np.zeros((T, 16, 7))
+    gaps = _grasp_trace().target_gaps(path)
+    assert gaps["approach"].tolist() == [5] * 10
+    assert gaps["grasp"].tolist() == [10]
