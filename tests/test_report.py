@@ -84,7 +84,8 @@ def test_table2_differences(evals):
     t = table2(evals, [("ego_global", "w/ Global Tempo"), ("ego_m5", "w/ M=5")])
     lines = [r for r in t.splitlines() if r.startswith("| ") and "---" not in r][1:]
     assert lines[0] == "| **egospeedup** | 75.0% | 7.50 |"  # 18/24; (5 + 10) / 2
-    assert lines[1] == "| w/ Global Tempo | +12.5 pp | +1.50 |"  # 21/24; (6 + 12) / 2 = 9
+    # 21/24; (6 + 12) / 2 = 9; slower on every pair both succeeded: significant (\\*)
+    assert lines[1] == "| w/ Global Tempo | +12.5 pp | +1.50\\* |"
     assert lines[2] == "| w/ M=5 | not evaluated | - |"
 
 
@@ -119,3 +120,30 @@ def test_paper_plan_skips_what_is_done(tmp_path):
     (tmp_path / "p" / "block" / "tempo.csv").write_text("x")
     plan = build_plan(tmp_path / "p", ["block"], **kw)
     assert [s.name for s in plan.steps if s.done] == ["block: tempo"]
+
+
+def test_table1_paper_names_order_and_no_ablation_rows(evals):
+    from egospeedup.eval.report import ABLATIONS, METHOD_NAMES
+
+    t = table1(evals, names=METHOD_NAMES, exclude=[label for label, _ in ABLATIONS])
+    rows = [r.split("|")[1].strip() for r in t.splitlines() if r.startswith("| ")][2:]
+    assert rows == ["Nominal", "**EgoSpeedUp**"]  # the paper's order; ego_global is Table II's
+    assert "From block: " in t and "b/eval.json; rope: " in t and "r/eval.json." in t
+
+
+def test_table2_marks_significant_changes(tmp_path):
+    # 12 pairs: the ablation fails 8 that egospeedup wins (p < 0.05); w/ M=5 fails 1 (p = 0.34)
+    ok = [(True, 5.0)] * 12
+    e = _eval(
+        tmp_path / "b",
+        "block",
+        {
+            "egospeedup": ok,
+            "ego_global": [(True, 5.0)] * 4 + [(False, None)] * 8,
+            "ego_m5": [(True, 5.0)] * 11 + [(False, None)],
+        },
+    )
+    t = table2([load_evaluation(e)], [("ego_global", "w/ Global"), ("ego_m5", "w/ M=5")])
+    lines = [r for r in t.splitlines() if r.startswith("| ") and "---" not in r][1:]
+    assert lines[1] == "| w/ Global | -66.7 pp\\* | +0.00 |"
+    assert lines[2] == "| w/ M=5 | -8.3 pp | +0.00 |"

@@ -10,7 +10,7 @@ over trials paired by (configuration, training-seed index, sampling seed).
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -101,6 +101,8 @@ class Evaluation:
     labels: list[str]
     trials: list[dict]
     failure_kinds: list[str]
+    sources: tuple[Path, ...] = ()
+    """Every eval.json merged into this one (just ``path`` when read from one file)."""
 
     def of(self, label: str) -> list[dict]:
         return [t for t in self.trials if t["run"] == label]
@@ -134,7 +136,7 @@ def load_evaluation(path: str | Path) -> Evaluation:
         ) from None
     if d.get("replay"):
         raise InputError(path, "", "is an open-loop replay report; expected a closed-loop eval")
-    return Evaluation(path, task, labels, trials, kinds)
+    return Evaluation(path, task, labels, trials, kinds, (path,))
 
 
 def _key(t: dict) -> tuple:
@@ -184,7 +186,12 @@ def _by_task(evals: list[Evaluation]) -> dict[str, Evaluation]:
                 "method once per task"
             )
         out[e.task] = Evaluation(
-            have.path, e.task, have.labels + e.labels, have.trials + e.trials, have.failure_kinds
+            have.path,
+            e.task,
+            have.labels + e.labels,
+            have.trials + e.trials,
+            have.failure_kinds,
+            have.sources + e.sources,
         )
     return out
 
@@ -205,6 +212,8 @@ def table1(
     ours: str = "egospeedup",
     alpha: float = ALPHA,
     markdown: bool = True,
+    names: Mapping[str, str] | None = None,
+    exclude: Collection[str] = (),
 ) -> str:
     """The paper's Table I: per task Succ. (k/n, %), Mean and Med. successful time (s),
     Speedup against Nominal; Total: success pooled over the tasks and Speedup =
@@ -212,11 +221,17 @@ def table1(
 
     **Bold**: the best success per task and in total. ``*``: ``ours`` is significantly
     better than that method (two-sided paired t-test, p < alpha): on success (Succ.
-    cells) or on time over the trials both succeeded (Speedup cells).
+    cells) or on time over the trials both succeeded (Speedup cells). ``names``: the
+    row name of a label (e.g. :data:`METHOD_NAMES`; rows then follow its order, other
+    labels after); labels in ``exclude`` (Table II's ablations) get no row.
     """
     by = _by_task(evals)
     tasks = list(by)
-    methods = _methods(by)
+    methods = [m for m in _methods(by) if m not in exclude or m in (nominal, ours)]
+    if names:
+        order = list(names)
+        methods.sort(key=lambda m: order.index(m) if m in order else len(order))
+    name = (lambda m: names.get(m, m)) if names else (lambda m: m)
     stats = {(m, k): _stats(by[k].of(m)) for m in methods for k in tasks}
     star = "\\*" if markdown else "*"
 
@@ -253,7 +268,7 @@ def table1(
     nom_means = [stats[nominal, k]["mean"] for k in tasks] if nominal in methods else []
     rows = []
     for m in methods:
-        row = [f"**{m}**" if m == ours and markdown else m]
+        row = [f"**{name(m)}**" if m == ours and markdown else name(m)]
         for k in tasks:
             s = stats[m, k]
             if not s["trials"]:
@@ -287,15 +302,24 @@ def table1(
     for k in tasks:
         header += [f"{k} Succ.", f"{k} Mean (s)", f"{k} Med. (s)", f"{k} Speedup"]
     header += ["Total Succ.", "Total Speedup"]
-    n_desc = ", ".join(f"{k}: {by[k].path}" for k in tasks)
     notes = [
-        f"Bold: the highest success per task and overall. {star}: {ours} significantly better "
-        f"than that method (two-sided paired t-test, p < {alpha}; Succ. on success, Speedup on "
-        "the time of the trials both succeeded). Total Speedup = mean over tasks of "
-        f"{nominal}'s mean successful time / the method's.",
-        f"From {n_desc}.",
+        f"Bold: the highest success per task and overall. {star}: {name(ours)} significantly "
+        f"better than that method (two-sided paired t-test, p < {alpha}; Succ. on success, "
+        "Speedup on the time of the trials both succeeded). Total Speedup = mean over tasks "
+        f"of {name(nominal)}'s mean successful time / the method's.",
+        _sources_note(by),
     ]
     return render(header, rows, title="Table I: main results", notes=notes, markdown=markdown)
+
+
+def _sources_note(by: dict[str, Evaluation]) -> str:
+    return (
+        "From "
+        + "; ".join(
+            f"{k}: {', '.join(str(p) for p in (e.sources or (e.path,)))}" for k, e in by.items()
+        )
+        + "."
+    )
 
 
 def _task_tag(trials: list[dict], task: str) -> list[dict]:
@@ -309,13 +333,22 @@ def table2(
     ablations: Sequence[tuple[str, str]],
     *,
     ours: str = "egospeedup",
+    alpha: float = ALPHA,
     markdown: bool = True,
+    name: str | None = None,
 ) -> str:
     """The paper's Table II: ``ours``' pooled success and time (mean over tasks of its mean
-    successful time) in the first row, then each ablation ``(label, description)`` as the
-    difference from it (pp, seconds)."""
+    successful time) in the first row (named ``name``, default the label), then each
+    ablation ``(label, description)`` as the difference from it (pp, seconds). ``*``: the
+    ablation differs significantly from ``ours`` (two-sided paired t-test over the trials
+    of every task, p < alpha): on success (Succ.) or on the time of the trials both
+    succeeded (Time)."""
     by = _by_task(evals)
     tasks = list(by)
+    star = "\\*" if markdown else "*"
+
+    def tagged(m: str) -> list[dict]:
+        return [t for k in tasks for t in _task_tag(by[k].of(m), k)]
 
     def pooled(m: str) -> tuple[float | None, float | None]:
         ss = [_stats(by[k].of(m)) for k in tasks]
@@ -329,21 +362,28 @@ def table2(
     s0, t0 = pooled(ours)
     if s0 is None:
         raise UsageError(f"no trials of {ours!r} in the evaluations; Table II needs it")
-    rows = [[f"**{ours}**" if markdown else ours, f"{s0:.1f}%", _f(t0)]]
+    first = name or ours
+    rows = [[f"**{first}**" if markdown else first, f"{s0:.1f}%", _f(t0)]]
     for label, desc in ablations:
         s, t = pooled(label)
         if s is None:
             rows.append([desc, "not evaluated", "-"])
             continue
-        dt = f"{t - t0:+.2f}" if t is not None and t0 is not None else "-"
-        rows.append([desc, f"{s - s0:+.1f} pp", dt])
+        succ, time = paired_tests(tagged(label), tagged(ours))
+        s_mark = star if _p(succ) is not None and _p(succ) < alpha else ""
+        t_mark = star if _p(time) is not None and _p(time) < alpha else ""
+        dt = f"{t - t0:+.2f}{t_mark}" if t is not None and t0 is not None else "-"
+        rows.append([desc, f"{s - s0:+.1f} pp{s_mark}", dt])
     return render(
         ["Method", "Succ.", "Time (s)"],
         rows,
         title="Table II: design analysis",
         notes=[
             f"First row absolute (success pooled over {', '.join(tasks)}; time = mean over "
-            "tasks of the mean successful time); other rows: change from it."
+            f"tasks of the mean successful time); other rows: change from it. {star}: the "
+            f"change is significant (two-sided paired t-test against {first}, p < {alpha}; "
+            "Time over the trials both succeeded).",
+            _sources_note(by),
         ],
         markdown=markdown,
     )
@@ -430,6 +470,17 @@ def plot_tempo_progress(
 
 
 # ----------------------------------------------------------------------------- the report
+METHOD_NAMES = {
+    "nominal": "Nominal",
+    "global2x": "Global 2x",
+    "global4x": "Global 4x",
+    "demospeedup": "DemoSpeedup",
+    "speedaug": "SpeedAug-prior",
+    "autospeed": "AutoSpeed",
+    "egospeedup": "EgoSpeedUp",
+}
+"""Table I's rows in the paper's order: the method label (its run folder's name in
+``make paper``) and the paper's name."""
 ABLATIONS = (
     ("ego_global", "EgoSpeedUp w/ Global Tempo"),
     ("ego_m5", "EgoSpeedUp w/ M=5"),
@@ -495,12 +546,20 @@ def write_report(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    t1 = table1(evals, nominal=nominal, ours=ours, alpha=alpha)
+    names = {**METHOD_NAMES, **({} if ours in METHOD_NAMES else {ours: ours})}
+    t1 = table1(
+        evals,
+        nominal=nominal,
+        ours=ours,
+        alpha=alpha,
+        names=names,
+        exclude=[label for label, _ in ABLATIONS],
+    )
     with atomic_output(out / "table1.md") as tmp:
         tmp.write_text(t1, encoding="utf-8")
     written.append(out / "table1.md")
     if all(ours in e.labels for e in by.values()):  # Table II pools over every task
-        t2 = table2(evals, ABLATIONS, ours=ours)
+        t2 = table2(evals, ABLATIONS, ours=ours, alpha=alpha, name=names.get(ours, ours))
         with atomic_output(out / "table2.md") as tmp:
             tmp.write_text(t2, encoding="utf-8")
         written.append(out / "table2.md")
