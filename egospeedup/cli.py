@@ -141,7 +141,7 @@ def tempo(
         ),
     ],
     agg: Annotated[
-        Agg, typer.Option(help="Aggregate of the pairwise ratios l_R/l_H over references (Eq. 5).")
+        Agg, typer.Option(help="Aggregate of the pairwise ratios l_R/l_H over references (Eq. 6).")
     ] = Agg.mean,
     scope: Annotated[
         Scope,
@@ -185,7 +185,7 @@ def tempo(
     """Estimate phase-wise target tempo factors from human demonstrations.
 
     For robot episode e, phase p and human reference m: r = l_R(e,p) / l_H(m,p);
-    tempo = max(1, mean over m of r) (Eqs. 3-5 of the paper). Writes one row per
+    tempo = max(1, mean over m of r) (Eqs. 4-6 of the paper). Writes one row per
     episode and phase and prints the tempo per phase over episodes.
 
     Example: egospeedup tempo data/example/robot.h5 data/example/human.csv -o tempo.csv

@@ -126,7 +126,7 @@ def interpolate_actions(
 def retime_chunks(
     actions: ArrayLike, tempo: ArrayLike, horizon: int
 ) -> tuple[NDArray[np.floating], NDArray[np.bool_]]:
-    """Retimed action chunks of one episode, Eq. (2) with Eq. (6)'s per-window tempo.
+    """Retimed action chunks of one episode, Eq. (2) with Eq. (7)'s per-window tempo.
 
     ``chunks[t, j] = a(t + (j+1) v[t] - 1)`` for ``j = 0..H-1``, linearly interpolated,
     clamped to the last action. With ``v = 1`` this is the original chunk of Eq. (1),

@@ -18,7 +18,7 @@ AGGREGATES: tuple[str, ...] = ("mean", "median")
 
 
 def phase_lengths(boundaries: ArrayLike) -> NDArray[np.int64]:
-    """Phase lengths in steps, Eq. (3): ``l[..., p] = b[..., p+1] - b[..., p]``.
+    """Phase lengths in steps, Eq. (4): ``l[..., p] = b[..., p+1] - b[..., p]``.
 
     Args:
         boundaries: (..., P+1) integer frame indices, strictly increasing along the last axis.
@@ -33,7 +33,7 @@ def phase_lengths(boundaries: ArrayLike) -> NDArray[np.int64]:
 def pairwise_ratios(
     robot_lengths: ArrayLike, human_lengths: ArrayLike, time_scale: float = 1.0
 ) -> NDArray[np.float64]:
-    """Pairwise tempo ratios, Eq. (4): ``r[e, m, p] = l_R[e, p] / l_H[m, p]``.
+    """Pairwise tempo ratios, Eq. (5): ``r[e, m, p] = l_R[e, p] / l_H[m, p]``.
 
     Args:
         robot_lengths: (E, P) robot phase lengths in robot steps.
@@ -51,7 +51,7 @@ def pairwise_ratios(
 
 
 def aggregate_ratios(ratios: ArrayLike, agg: Aggregate = "mean") -> NDArray[np.float64]:
-    """Aggregate pairwise ratios over the human references, Eq. (5) left: ``r̄[e, p]``.
+    """Aggregate pairwise ratios over the human references, Eq. (6) left: ``r̄[e, p]``.
 
     The paper's default is the mean over ``m``; ``"median"`` is its ablation. Note that
     the *ratios* are aggregated, never the lengths: ``mean_m(l_R / l_H)`` differs in
@@ -73,7 +73,7 @@ def aggregate_ratios(ratios: ArrayLike, agg: Aggregate = "mean") -> NDArray[np.f
 
 
 def clamp_tempo(aggregated: ArrayLike) -> NDArray[np.float64]:
-    """Target tempo factor, Eq. (5) right: ``v̂ = max(1, r̄)`` (never slow the robot down)."""
+    """Target tempo factor, Eq. (6) right: ``v̂ = max(1, r̄)`` (never slow the robot down)."""
     return np.maximum(1.0, np.asarray(aggregated, dtype=np.float64))
 
 
@@ -83,7 +83,7 @@ def target_tempo(
     agg: Aggregate = "mean",
     time_scale: float = 1.0,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Phase-wise target tempo, Eqs. (4)-(5) together.
+    """Phase-wise target tempo, Eqs. (5)-(6) together.
 
     Args:
         robot_lengths: (E, P) robot phase lengths in steps.
@@ -122,7 +122,7 @@ def global_tempo(
 
 
 def phase_of_step(boundaries: ArrayLike) -> NDArray[np.int64]:
-    """``p_e(t)`` of Eq. (6): the phase containing each step ``t`` of one episode.
+    """``p_e(t)`` of Eq. (7): the phase containing each step ``t`` of one episode.
 
     Args:
         boundaries: (P+1,) with ``0 = b_0 < ... < b_P = T``.
@@ -136,7 +136,7 @@ def phase_of_step(boundaries: ArrayLike) -> NDArray[np.int64]:
 
 
 def step_tempo(boundaries: ArrayLike, phase_tempo: ArrayLike) -> NDArray[np.float64]:
-    """Per-window tempo, Eq. (6): ``v[e, t] = v̂[e, p_e(t)]``.
+    """Per-window tempo, Eq. (7): ``v[e, t] = v̂[e, p_e(t)]``.
 
     Args:
         boundaries: (P+1,) phase boundaries of one episode, ``b_0 = 0``, ``b_P = T``.

@@ -47,7 +47,7 @@ DEFAULT_HUMAN_FPS = 20.0
 
 
 class Agg(str, Enum):
-    """How the pairwise ratios over human references are aggregated (Eq. 5)."""
+    """How the pairwise ratios over human references are aggregated (Eq. 6)."""
 
     mean = "mean"
     median = "median"

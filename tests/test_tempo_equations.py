@@ -1,4 +1,4 @@
-"""Eqs. (3)-(6) of the paper against hand-computed cases."""
+"""Eqs. (4)-(7) of the paper against hand-computed cases."""
 
 from __future__ import annotations
 
