@@ -565,8 +565,9 @@ def write_report(
         written.append(out / "table2.md")
     written.append(plot_failures_by_method(out / "failures.png", evals))
     sources: dict[str, dict] = {k: {} for k in by}
+    shown = {**names, **dict(ABLATIONS)}  # the legend in the tables' names
     for e in evals:
-        sources[e.task].update(tempo_sources(e))
+        sources[e.task].update({shown.get(m, m): v for m, v in tempo_sources(e).items()})
     if any(sources.values()):
         written.append(plot_tempo_progress(out / "tempo.png", sources))
     return written
