@@ -9,7 +9,7 @@ opening, the TCP height and the base block's position relative to the TCP. Per t
   (the demonstrator closes at 5 mm);
 - ``close_xy``: horizontal TCP-to-block distance (mm) at that moment;
 - ``settle``: control steps from the first close command until the TCP has risen 10 mm
-  above its lowest point since (the demonstrator holds 5 steps, then lifts);
+  above its lowest point since (the recorded demonstrations hold 13 steps, then lift);
 - ``open@lift``: the finger opening (mm) when that rise is reached (40 mm: closed on the
   block; below: closed on nothing or on an edge);
 - ``flips``: closed-to-open changes of the command before the trial ends.
@@ -37,10 +37,19 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from egospeedup.errors import EgoSpeedupError
 from egospeedup.eval.rollout import TrialSpec, rollout
-from egospeedup.eval.runner import EvalConfig, _Worker, expand_method
+from egospeedup.eval.runner import (
+    EvalConfig,
+    _Worker,
+    check_run_for_task,
+    expand_method,
+    plan_trials,
+)
+from egospeedup.retime import retime_indices
 from egospeedup.sim import constants as C
 from egospeedup.sim.tasks import eval_configs
+from egospeedup.tempo import phase_of_step
 
 RISE = 0.01
 """TCP rise (m) above its lowest point since the close command that counts as the lift."""
@@ -96,18 +105,16 @@ def target_gaps(path: Path) -> dict[str, np.ndarray]:
         names = [str(n) for n in f["data"].attrs["phase_names"]]
         for demo in f["data"].values():
             b = demo.attrs["phase_boundaries"]
-            v = demo["tempo"][:]
             close = int(
                 np.argmax(demo["actions"][:, C.GRIPPER_ACTION] >= C.GRIPPER_CLOSED_THRESHOLD)
             )
             lift = int(b[2])
-            horizon = demo["action_chunks"].shape[1]
+            src = retime_indices(demo["tempo"][:], demo["action_chunks"].shape[1])
+            phase = phase_of_step(b)
             for t in range(close + 1):  # the windows before the close, and the one at it
-                src = t + (np.arange(horizon) + 1) * v[t] - 1
-                if src[-1] >= lift:
-                    phase = names[int(np.searchsorted(b, t, side="right")) - 1]
-                    gaps.setdefault(phase, []).append(
-                        int(np.argmax(src >= lift)) - int(np.argmax(src >= close))
+                if src[t, -1] >= lift:
+                    gaps.setdefault(names[phase[t]], []).append(
+                        int(np.argmax(src[t] >= lift)) - int(np.argmax(src[t] >= close))
                     )
     return {k: np.asarray(x) for k, x in gaps.items()}
 
@@ -120,6 +127,13 @@ def _fmt(x: np.ndarray) -> str:
 
 
 def main() -> None:
+    try:
+        _main()
+    except EgoSpeedupError as exc:
+        sys.exit(f"grasp_trace: {exc}")
+
+
+def _main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", type=Path, nargs="*")
     ap.add_argument("--trials", type=int, default=50)
@@ -127,6 +141,9 @@ def main() -> None:
     ap.add_argument("--data", type=Path, nargs="+", help="retimed Block files instead of runs")
     args = ap.parse_args()
     if args.data:
+        for path in args.data:
+            if not path.is_file():
+                ap.error(f"{path}: no such file; expected a retimed Block HDF5 file")
         print("close-to-lift gap in the training chunks (entries): median [p10, p90]; windows")
         for path in args.data:
             for phase, g in target_gaps(path).items():
@@ -139,7 +156,12 @@ def main() -> None:
     config = EvalConfig("block", trials=args.trials, seeds=(args.seed,))
     methods = [expand_method(r) for r in args.runs]
     worker = _Worker("block", [[str(x) for x in m.runs] for m in methods], config)
-    configs = eval_configs("block", args.trials)
+    first = worker.env.reset_to(eval_configs("block", 1)[0])
+    dims = {k: int(np.asarray(v).size) for k, v in first.items()}
+    for m in methods:
+        for run in m.runs:
+            check_run_for_task(run, "block", dims)  # a Rope policy: one clear line
+    specs = plan_trials(methods, [m.label for m in methods], config, None)  # eval's trials
     cols = ("close_h", "close_xy", "settle", "open_lift")
     print(
         f"Block, {args.trials} held-out configurations x training seeds, sampling seed "
@@ -150,11 +172,9 @@ def main() -> None:
         f"{'settle (steps)':>20}  {'open@lift (mm)':>20}  {'flips':>5}"
     )
     for r, m in enumerate(methods):
-        res = []
-        for j in range(len(m.runs)):
-            for ci in range(args.trials):
-                spec = TrialSpec(r, j, ci, configs[ci], args.seed)
-                res.append(trace_trial(worker.policies[r][j], worker.env, spec))
+        res = [
+            trace_trial(worker.policies[r][s.member], worker.env, s) for s in specs if s.run == r
+        ]
         for group, sel in (("", res), ("  picking", [x for x in res if x["failure"] == "picking"])):
             if not sel:
                 continue

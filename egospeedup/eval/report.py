@@ -316,7 +316,7 @@ def _sources_note(by: dict[str, Evaluation]) -> str:
     return (
         "From "
         + "; ".join(
-            f"{k}: {', '.join(str(p) for p in (e.sources or (e.path,)))}" for k, e in by.items()
+            f"{k}: {', '.join(str(p) for p in e.sources or (e.path,))}" for k, e in by.items()
         )
         + "."
     )
@@ -546,26 +546,25 @@ def write_report(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    names = {**METHOD_NAMES, **({} if ours in METHOD_NAMES else {ours: ours})}
     t1 = table1(
         evals,
         nominal=nominal,
         ours=ours,
         alpha=alpha,
-        names=names,
+        names=METHOD_NAMES,
         exclude=[label for label, _ in ABLATIONS],
     )
     with atomic_output(out / "table1.md") as tmp:
         tmp.write_text(t1, encoding="utf-8")
     written.append(out / "table1.md")
     if all(ours in e.labels for e in by.values()):  # Table II pools over every task
-        t2 = table2(evals, ABLATIONS, ours=ours, alpha=alpha, name=names.get(ours, ours))
+        t2 = table2(evals, ABLATIONS, ours=ours, alpha=alpha, name=METHOD_NAMES.get(ours, ours))
         with atomic_output(out / "table2.md") as tmp:
             tmp.write_text(t2, encoding="utf-8")
         written.append(out / "table2.md")
     written.append(plot_failures_by_method(out / "failures.png", evals))
     sources: dict[str, dict] = {k: {} for k in by}
-    shown = {**names, **dict(ABLATIONS)}  # the legend in the tables' names
+    shown = {**METHOD_NAMES, **dict(ABLATIONS)}  # the legend in the tables' names
     for e in evals:
         sources[e.task].update({shown.get(m, m): v for m, v in tempo_sources(e).items()})
     if any(sources.values()):
