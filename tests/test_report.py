@@ -9,9 +9,12 @@ import pytest
 from egospeedup.eval.report import load_evaluation, table1, table2
 
 
-def _eval(path, task, methods):
-    """methods: label -> list of (success, time) over configs 0..n-1 (member 0, seed 0)."""
+def _eval(path, task, methods, seed=0, run_dirs=None):
+    """methods: label -> list of (success, time) over configs 0..n-1 (member 0, sampling
+    seed ``seed``); ``run_dirs``: label -> the run folders eval recorded (default
+    runs/<label>)."""
     trials, runs = [], []
+    run_dirs = run_dirs or {}
     for label, res in methods.items():
         for c, (ok, t) in enumerate(res):
             trials.append(
@@ -19,13 +22,20 @@ def _eval(path, task, methods):
                     "run": label,
                     "config": c,
                     "member": 0,
-                    "seed": 0,
+                    "seed": seed,
                     "success": ok,
                     "time": t if ok else None,
                     "failure": None if ok else "picking",
                 }
             )
-        runs.append({"label": label, "trials": len(res), "failures": {"picking": 0}})
+        runs.append(
+            {
+                "label": label,
+                "trials": len(res),
+                "failures": {"picking": 0},
+                "run_dirs": run_dirs.get(label, [f"runs/{label}"]),
+            }
+        )
     path.mkdir(parents=True, exist_ok=True)
     (path / "eval.json").write_text(
         json.dumps(
@@ -97,7 +107,38 @@ def test_report_command_merges_per_method_evals(tmp_path, cli):
     assert "4/4 (100%)" in out and (tmp_path / "out" / "table2.md").is_file()
     assert (tmp_path / "out" / "failures.png").stat().st_size > 0
     rc, _, err = cli("report", a, a, "-o", tmp_path / "o2")
-    assert rc == 2 and "give each method once per task" in err
+    assert rc == 2 and "on the same trials" in err and "once per task and trial" in err
+
+
+def test_report_pools_one_method_over_sampling_seeds(tmp_path, cli):
+    # seed 0: nominal 4/4 at 10 s, egospeedup 2/4 at 5 s; seed 1 (the same runs, other
+    # trials): nominal 4/4 at 12 s, egospeedup 4/4 at 7 s -> pooled 8/8 (11 s), 6/8 (6.33 s)
+    s0 = _eval(
+        tmp_path / "s0",
+        "block",
+        {"nominal": [(True, 10.0)] * 4, "egospeedup": [(True, 5.0)] * 2 + [(False, 0)] * 2},
+    )
+    s1 = _eval(
+        tmp_path / "s1",
+        "block",
+        {"nominal": [(True, 12.0)] * 4, "egospeedup": [(True, 7.0)] * 4},
+        seed=1,
+    )
+    t = table1([load_evaluation(s0), load_evaluation(s1)])
+    rows = {
+        r.split("|")[1].strip().strip("*"): [c.strip() for c in r.split("|")[2:-1]]
+        for r in t.splitlines()
+        if r.startswith("| ") and "---" not in r
+    }
+    assert rows["nominal"][0].startswith("**8/8 (100%)**") and rows["nominal"][1] == "11.00"
+    assert rows["egospeedup"][0].startswith("6/8 (75%)") and rows["egospeedup"][1] == "6.33"
+    # the same label from other runs is another method: refused, naming both
+    other = _eval(
+        tmp_path / "o", "block", {"nominal": [(True, 9.0)] * 4}, seed=2, run_dirs={"nominal": ["x"]}
+    )
+    rc, _, err = cli("report", s0, other, "-o", tmp_path / "out")
+    assert rc == 2 and "from different runs (x and runs/nominal)" in err
+    assert not (tmp_path / "out").exists()
     rc, _, err = cli("report", tmp_path / "missing", "-o", tmp_path / "o3")
     assert rc == 1 and "no such file" in err
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Collection, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from egospeedup.errors import InputError, UsageError
@@ -103,6 +103,8 @@ class Evaluation:
     failure_kinds: list[str]
     sources: tuple[Path, ...] = ()
     """Every eval.json merged into this one (just ``path`` when read from one file)."""
+    run_dirs: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    """The run folders each label was evaluated from (as ``eval`` recorded them)."""
 
     def of(self, label: str) -> list[dict]:
         return [t for t in self.trials if t["run"] == label]
@@ -136,7 +138,8 @@ def load_evaluation(path: str | Path) -> Evaluation:
         ) from None
     if d.get("replay"):
         raise InputError(path, "", "is an open-loop replay report; expected a closed-loop eval")
-    return Evaluation(path, task, labels, trials, kinds, (path,))
+    run_dirs = {r["label"]: tuple(r.get("run_dirs", ())) for r in d["runs"]}
+    return Evaluation(path, task, labels, trials, kinds, (path,), run_dirs)
 
 
 def _key(t: dict) -> tuple:
@@ -171,27 +174,42 @@ def paired_tests(a: list[dict], b: list[dict]) -> tuple[dict, dict]:
 
 
 def _by_task(evals: list[Evaluation]) -> dict[str, Evaluation]:
-    """One evaluation per task; several of one task (e.g. one per method) are merged, as
-    trials are reproducible per (configuration, training seed, sampling seed)."""
+    """One evaluation per task; several of one task are merged, as trials are
+    reproducible per (configuration, training seed, sampling seed): one file per method,
+    or one method's runs evaluated again on other trials (e.g. ``eval --seeds 1``), whose
+    trials are pooled with the first ones.
+
+    Raises:
+        UsageError: one label evaluated from different run folders, or twice on the same
+            (configuration, training seed, sampling seed).
+    """
     out: dict[str, Evaluation] = {}
     for e in evals:
         if e.task not in out:
             out[e.task] = e
             continue
         have = out[e.task]
-        twice = [m for m in e.labels if m in have.labels]
-        if twice:
-            raise UsageError(
-                f"{e.path} and {have.path} both evaluate {twice[0]!r} on {e.task}; give each "
-                "method once per task"
-            )
+        for m in (m for m in e.labels if m in have.labels):
+            if have.run_dirs.get(m, ()) != e.run_dirs.get(m, ()):
+                raise UsageError(
+                    f"{e.path} and {have.path} evaluate {m!r} on {e.task} from different "
+                    f"runs ({', '.join(e.run_dirs.get(m, ()))} and "
+                    f"{', '.join(have.run_dirs.get(m, ()))}); one label must be one method"
+                )
+            if {_key(t) for t in e.of(m)} & {_key(t) for t in have.of(m)}:
+                raise UsageError(
+                    f"{e.path} and {have.path} both evaluate {m!r} on {e.task} on the same "
+                    "trials (configuration, training seed, sampling seed); give each method "
+                    "once per task and trial"
+                )
         out[e.task] = Evaluation(
             have.path,
             e.task,
-            have.labels + e.labels,
+            have.labels + [m for m in e.labels if m not in have.labels],
             have.trials + e.trials,
             have.failure_kinds,
             have.sources + e.sources,
+            {**e.run_dirs, **have.run_dirs},
         )
     return out
 
