@@ -1,6 +1,6 @@
 """Does ``torch.compile`` pay for training the policy network on this machine?
 
-Times one training step (forward, masked-free MSE, backward, fused AdamW) of the default
+Times one training step (forward, plain MSE, backward, fused AdamW) of the default
 DiT (``TrainConfig``'s sizes) at the given batch, eager against ``torch.compile`` (the
 inductor backend, which needs a C++ compiler on the CPU). Each variant warms up first
 (compilation is reported separately) and the eager one runs again at the end, so load

@@ -139,6 +139,27 @@ def test_report_pools_one_method_over_sampling_seeds(tmp_path, cli):
     rc, _, err = cli("report", s0, other, "-o", tmp_path / "out")
     assert rc == 2 and "from different runs (x and runs/nominal)" in err
     assert not (tmp_path / "out").exists()
+
+    # policies are named by their checkpoints where eval recorded them: the same
+    # checkpoint under another folder name pools, another checkpoint in the same folder
+    # (retrained between the evaluations) is refused
+    def with_ckpt(path, sha, run_dir):
+        d = json.loads((path / "eval.json").read_text())
+        d["provenance"]["inputs"] = {
+            "nominal": {"runs": [{"run_dir": run_dir, "checkpoint_sha256": sha}]}
+        }
+        d["runs"][0]["run_dirs"] = [run_dir]
+        (path / "eval.json").write_text(json.dumps(d))
+        return path
+
+    a = with_ckpt(_eval(tmp_path / "c0", "block", {"nominal": [(True, 9.0)] * 4}), "aa", "r")
+    b = with_ckpt(
+        _eval(tmp_path / "c1", "block", {"nominal": [(True, 9.0)] * 4}, seed=1), "aa", "/abs/r"
+    )
+    assert len(table1([load_evaluation(a), load_evaluation(b)]).split("8/8")) == 3  # pooled
+    b = with_ckpt(b, "bb", "r")
+    rc, _, err = cli("report", a, b, "-o", tmp_path / "out")
+    assert rc == 2 and "from different runs (r and r)" in err
     rc, _, err = cli("report", tmp_path / "missing", "-o", tmp_path / "o3")
     assert rc == 1 and "no such file" in err
 

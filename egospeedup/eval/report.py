@@ -105,6 +105,9 @@ class Evaluation:
     """Every eval.json merged into this one (just ``path`` when read from one file)."""
     run_dirs: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     """The run folders each label was evaluated from (as ``eval`` recorded them)."""
+    checkpoints: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    """The SHA-256 of each label's checkpoints (eval's provenance), where recorded: which
+    policies were evaluated, whatever folder or working directory named them."""
 
     def of(self, label: str) -> list[dict]:
         return [t for t in self.trials if t["run"] == label]
@@ -139,7 +142,21 @@ def load_evaluation(path: str | Path) -> Evaluation:
     if d.get("replay"):
         raise InputError(path, "", "is an open-loop replay report; expected a closed-loop eval")
     run_dirs = {r["label"]: tuple(r.get("run_dirs", ())) for r in d["runs"]}
-    return Evaluation(path, task, labels, trials, kinds, (path,), run_dirs)
+    inputs = d["provenance"].get("inputs") or {}
+    checkpoints = {
+        m: tuple(str(r.get("checkpoint_sha256")) for r in inputs[m]["runs"])
+        for m in labels
+        if isinstance(inputs.get(m), dict) and inputs[m].get("runs")
+    }
+    return Evaluation(path, task, labels, trials, kinds, (path,), run_dirs, checkpoints)
+
+
+def _same_policies(a: Evaluation, b: Evaluation, label: str) -> bool:
+    """Whether ``label`` names the same policies in both: the same checkpoints where both
+    recorded them, else the same run folders."""
+    if label in a.checkpoints and label in b.checkpoints:
+        return a.checkpoints[label] == b.checkpoints[label]
+    return a.run_dirs.get(label, ()) == b.run_dirs.get(label, ())
 
 
 def _key(t: dict) -> tuple:
@@ -180,7 +197,8 @@ def _by_task(evals: list[Evaluation]) -> dict[str, Evaluation]:
     trials are pooled with the first ones.
 
     Raises:
-        UsageError: one label evaluated from different run folders, or twice on the same
+        UsageError: one label evaluated from different policies (checkpoints, or run
+            folders where no checkpoint hash is recorded), or twice on the same
             (configuration, training seed, sampling seed).
     """
     out: dict[str, Evaluation] = {}
@@ -189,16 +207,18 @@ def _by_task(evals: list[Evaluation]) -> dict[str, Evaluation]:
             out[e.task] = e
             continue
         have = out[e.task]
+        merged = ", ".join(str(p) for p in have.sources or (have.path,))
         for m in (m for m in e.labels if m in have.labels):
-            if have.run_dirs.get(m, ()) != e.run_dirs.get(m, ()):
+            if not _same_policies(have, e, m):
                 raise UsageError(
-                    f"{e.path} and {have.path} evaluate {m!r} on {e.task} from different "
+                    f"{e.path} and {merged} evaluate {m!r} on {e.task} from different "
                     f"runs ({', '.join(e.run_dirs.get(m, ()))} and "
-                    f"{', '.join(have.run_dirs.get(m, ()))}); one label must be one method"
+                    f"{', '.join(have.run_dirs.get(m, ()))}); one label must be one method "
+                    "(compared by checkpoint hash where eval recorded it)"
                 )
             if {_key(t) for t in e.of(m)} & {_key(t) for t in have.of(m)}:
                 raise UsageError(
-                    f"{e.path} and {have.path} both evaluate {m!r} on {e.task} on the same "
+                    f"{e.path} and {merged} both evaluate {m!r} on {e.task} on the same "
                     "trials (configuration, training seed, sampling seed); give each method "
                     "once per task and trial"
                 )
@@ -210,6 +230,7 @@ def _by_task(evals: list[Evaluation]) -> dict[str, Evaluation]:
             have.failure_kinds,
             have.sources + e.sources,
             {**e.run_dirs, **have.run_dirs},
+            {**e.checkpoints, **have.checkpoints},
         )
     return out
 
