@@ -647,6 +647,15 @@ def train(
             "--resume", help="Continue the run(s) in OUTPUT from their checkpoints.", metavar=""
         ),
     ] = False,
+    seed_dirs: Annotated[
+        bool,
+        typer.Option(
+            "--seed-dirs",
+            help="Write each policy into seed<k>/ even for one seed, so that seeds trained "
+            "later join the same method folder (eval pools them).",
+            metavar="",
+        ),
+    ] = False,
 ) -> None:
     """Train the flow-matching action-chunk policy (compact ManiFlow) on robot files.
 
@@ -675,7 +684,7 @@ def train(
     for d in data:
         base = output / d.stem if len(data) > 1 else output
         for s in seeds:
-            run = base / f"seed{s}" if len(seeds) > 1 else base
+            run = base / f"seed{s}" if len(seeds) > 1 or seed_dirs else base
             cfg = TrainConfig(
                 steps=steps,
                 batch_size=batch_size,

@@ -10,8 +10,10 @@ prints what is left. Per task, under ``OUT/<task>/``:
 - retimed files: nominal (1x), Global 2x and 4x, EgoSpeedUp and its ablations, and
   DemoSpeedup (labels from a Nominal proxy with twice the chunk, ``train --horizon 32``,
   then ``entropy`` and ``retime --labels``);
-- policies: every method with the same budget and training seeds; SpeedAug-prior
-  (``--speed-aug 1:3``) and AutoSpeed (``--autospeed 0.8:2.2``) from the plain robot file;
+- policies: every method with the same budget and training seeds, in
+  ``policies/<method>/seed<k>/``; SpeedAug-prior (``--speed-aug 1:3``) and AutoSpeed
+  (``--autospeed 0.8:2.2``) from the plain robot file; each (method, seed) is planned on
+  its own, so a finished one is never retrained and interrupted ones resume by step;
 - one evaluation per method (trials are reproducible per (configuration, seed), so the
   per-method evaluations pair exactly as one joint evaluation would);
 - finally ``egospeedup report`` over both tasks into ``OUT/``: table1.md, table2.md,
@@ -77,22 +79,54 @@ class Plan:
         self.steps.append(Step(name, argv, outputs, done))
 
 
-def _trained(run: Path, steps: int, seeds: list[int]) -> tuple[bool, bool]:
-    """(complete, started) of a method's seed runs (run/seed<k>/, or run/ for one seed)."""
-    dirs = [run / f"seed{s}" for s in seeds] if len(seeds) > 1 else [run]
-    cks = [d / "checkpoint.pt" for d in dirs]
-    if not any(c.is_file() for c in cks):
-        return False, False
+def _trained_steps(run: Path) -> int | None:
+    """Steps in the checkpoint of run directory ``run``; None when it has none, -1 when
+    it cannot be read (``train --resume`` then says why)."""
+    ck = run / "checkpoint.pt"
+    if not ck.is_file():
+        return None
     try:
         import torch
 
-        got = [
-            int(torch.load(c, map_location="cpu", weights_only=True)["step"]) if c.is_file() else 0
-            for c in cks
-        ]
+        return int(torch.load(ck, map_location="cpu", weights_only=True)["step"])
     except Exception:
-        return False, True
-    return all(g >= steps for g in got), True
+        return -1
+
+
+def _train_steps(
+    task: str, pol: Path, files: dict[str, Path], budget: int, seeds: list[int], opts: list[str]
+) -> list[Step]:
+    """The ``train`` calls that finish every (method, seed) policy of ``files`` (method ->
+    training file) under ``pol/<method>/seed<k>/``, skipping the finished ones.
+
+    One call trains several policies only when it can take them all as one group: fresh
+    policies of the same seeds together, and interrupted ones by the step their
+    checkpoints reached (policies resumed together must have stopped at the same step).
+    So a seed added later, or runs that stopped at different steps, resume correctly.
+    """
+    groups: dict[tuple[int | None, tuple[int, ...]], list[str]] = {}
+    for m in files:
+        by_step: dict[int | None, list[int]] = {}
+        for s in seeds:
+            got = _trained_steps(pol / m / f"seed{s}")
+            if got is None or got < budget:
+                by_step.setdefault(got, []).append(s)
+        for got, ss in by_step.items():
+            groups.setdefault((got, tuple(ss)), []).append(m)
+    exe = [sys.executable, "-m", "egospeedup"]
+    steps = []
+    for (got, ss), ms in groups.items():
+        out = pol if len(ms) > 1 else pol / ms[0]
+        argv = [*exe, "train", *[str(files[m]) for m in ms], "-o", str(out)]
+        argv += ["--steps", str(budget), *[x for s in ss for x in ("--seed", str(s))]]
+        argv += ["--seed-dirs", *opts] + ([] if got is None else ["--resume"])
+        name = f"{task}: train {', '.join(ms)}"
+        if list(ss) != list(seeds):
+            name += f" (seed {', '.join(map(str, ss))})"
+        if got is not None:
+            name += f" (resumed from step {got})"
+        steps.append(Step(name, argv, [pol / m for m in ms]))
+    return steps
 
 
 def _evaluated(path: Path, label: str, trials: int) -> bool:
@@ -118,7 +152,6 @@ def build_plan(
     ``steps`` is the training budget per task."""
     exe = [sys.executable, "-m", "egospeedup"]
     plan = Plan()
-    seed_opts = [x for s in seeds for x in ("--seed", str(s))]
     for task in tasks:
         d, budget = out / task, steps[task]
         robot, human = data / task / "robot.h5", data / task / "human.csv"
@@ -131,7 +164,8 @@ def build_plan(
                 p.is_file(),
             )
         proxy = d / "proxy"
-        ok, started = _trained(proxy, budget, [0])
+        got = _trained_steps(proxy)
+        ok, started = got is not None and got >= budget, got is not None
         plan.add(
             f"{task}: DemoSpeedup proxy (H={PROXY_HORIZON})",
             [
@@ -179,32 +213,13 @@ def build_plan(
                 f.is_file(),
             )
         pol = d / "policies"
-        fresh, partial = [], []
-        for m in RETIMED:
-            ok, started = _trained(pol / m, budget, seeds)
-            if not ok:
-                (partial if started else fresh).append(m)
-        common = ["--steps", str(budget), *seed_opts, "--jobs", str(jobs), "--threads", str(jobs)]
-        for group, resume in ((fresh, False), (partial, True)):
-            if group:
-                plan.add(
-                    f"{task}: train {', '.join(group)}",
-                    [*exe, "train", *[str(d / f"{m}.h5") for m in group], "-o", str(pol), *common]
-                    + (["--resume"] if resume else []),
-                    [pol / m for m in group],
-                    False,
-                )
-        if not fresh and not partial:
-            plan.add(f"{task}: train the retimed methods", [], [pol], True)
+        common = ["--jobs", str(jobs), "--threads", str(jobs)]
+        todo = _train_steps(task, pol, {m: d / f"{m}.h5" for m in RETIMED}, budget, seeds, common)
         for m, opts in TRAINED.items():
-            ok, started = _trained(pol / m, budget, seeds)
-            plan.add(
-                f"{task}: train {m}",
-                [*exe, "train", str(robot), "-o", str(pol / m), *opts, *common]
-                + (["--resume"] if started and not ok else []),
-                [pol / m],
-                ok,
-            )
+            todo += _train_steps(task, pol, {m: robot}, budget, seeds, [*opts, *common])
+        plan.steps += todo
+        if not todo:
+            plan.add(f"{task}: train every method", [], [pol], True)
         for m in [*RETIMED, *TRAINED]:
             e = d / "eval" / m
             plan.add(

@@ -357,6 +357,13 @@ def test_cli_trains_seeds_and_files_in_one_process(tmp_path, cli):
             cfg = json.loads((tmp_path / "many" / name / f"seed{s}" / "config.json").read_text())
             assert cfg["train"]["seed"] == s and len(cfg["trained_with"]) == 4
     assert "4 policies in 1 process" in out
+    # --seed-dirs: one seed still goes into seed<k>/, so a later seed joins the method
+    rc, out, err = cli(
+        "train", a, "-o", tmp_path / "many" / "a", "--seed", 5, "--seed-dirs", *common
+    )
+    assert rc == 0, err
+    assert (tmp_path / "many" / "a" / "seed5" / "checkpoint.pt").is_file()
+    assert not (tmp_path / "many" / "a" / "checkpoint.pt").exists()
     # a finished run resumes only to more steps, and keeps what defines it
     rc, _, err = cli("train", a, "-o", tmp_path / "one", "--resume", *common)
     assert rc == 2 and "already trained its 2 steps" in err

@@ -184,6 +184,47 @@ def test_paper_plan_skips_what_is_done(tmp_path):
     assert [s.name for s in plan.steps if s.done] == ["block: tempo"]
 
 
+def test_paper_plan_groups_policies_by_seed_and_resume_step(tmp_path):
+    """A seed added later, and runs interrupted at different steps, each get a `train`
+    call that can take them: one call per (seeds, step reached) group."""
+    import torch
+
+    from egospeedup.paper import build_plan
+
+    pol = tmp_path / "p" / "block" / "policies"
+    for m, s, step in (("nominal", 0, 10), ("global2x", 0, 4), ("speedaug", 0, 10)):
+        (pol / m / f"seed{s}").mkdir(parents=True)
+        torch.save({"step": step}, pol / m / f"seed{s}" / "checkpoint.pt")
+    kw = dict(data=tmp_path / "data", steps={"block": 10}, seeds=[0, 1], trials=5)
+    plan = build_plan(tmp_path / "p", ["block"], workers=1, jobs=2, **kw)
+    trains = {s.name: s.argv for s in plan.steps if s.name.startswith("block: train")}
+    names = sorted(trains)
+    assert names == [
+        "block: train autospeed",
+        "block: train global2x (seed 0) (resumed from step 4)",
+        "block: train global4x, egospeedup, ego_global, ego_m5, ego_m10, ego_median, demospeedup",
+        "block: train nominal, global2x (seed 1)",
+        "block: train speedaug (seed 1)",
+    ], names
+
+    def seeds(argv):
+        return [argv[i + 1] for i, a in enumerate(argv) if a == "--seed"]
+
+    fresh = trains["block: train nominal, global2x (seed 1)"]
+    assert seeds(fresh) == ["1"] and "--seed-dirs" in fresh and "--resume" not in fresh
+    assert fresh[fresh.index("-o") + 1] == str(pol)  # several files: pol/<stem>/seed1
+    res = trains["block: train global2x (seed 0) (resumed from step 4)"]
+    assert (
+        seeds(res) == ["0"]
+        and "--resume" in res
+        and res[res.index("-o") + 1] == str(pol / "global2x")
+    )
+    aug = trains["block: train speedaug (seed 1)"]
+    assert aug[aug.index("-o") + 1] == str(pol / "speedaug") and "--speed-aug" in aug
+    assert seeds(trains["block: train autospeed"]) == ["0", "1"]
+    assert not [s for s in plan.steps if s.name.startswith("block: train") and s.done]
+
+
 def test_table1_paper_names_order_and_no_ablation_rows(evals):
     from egospeedup.eval.report import ABLATIONS, METHOD_NAMES
 
