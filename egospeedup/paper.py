@@ -56,6 +56,8 @@ RETIMED = {  # method -> retime options (a method's label is its run folder's na
 }
 TABLE1 = ("nominal", "global2x", "global4x", "demospeedup", "speedaug", "autospeed", "egospeedup")
 """Table I's methods in the paper's order."""
+EXE = [sys.executable, "-m", "egospeedup"]
+"""How every step runs: the ``egospeedup`` CLI of this interpreter."""
 TRAINED = {"speedaug": ["--speed-aug", "1:3"], "autospeed": ["--autospeed", "0.8:2.2"]}
 """Methods that change the training, not the data: trained from the plain robot file."""
 PROXY_HORIZON = 32
@@ -82,13 +84,13 @@ class Plan:
 def _trained_steps(run: Path) -> int | None:
     """Steps in the checkpoint of run directory ``run``; None when it has none, -1 when
     it cannot be read (``train --resume`` then says why)."""
-    ck = run / "checkpoint.pt"
+    from egospeedup.policy.checkpoint import CHECKPOINT, checkpoint_step
+
+    ck = run / CHECKPOINT
     if not ck.is_file():
         return None
     try:
-        import torch
-
-        return int(torch.load(ck, map_location="cpu", weights_only=True)["step"])
+        return checkpoint_step(ck)
     except Exception:
         return -1
 
@@ -113,11 +115,10 @@ def _train_steps(
                 by_step.setdefault(got, []).append(s)
         for got, ss in by_step.items():
             groups.setdefault((got, tuple(ss)), []).append(m)
-    exe = [sys.executable, "-m", "egospeedup"]
     steps = []
     for (got, ss), ms in groups.items():
         out = pol if len(ms) > 1 else pol / ms[0]
-        argv = [*exe, "train", *[str(files[m]) for m in ms], "-o", str(out)]
+        argv = [*EXE, "train", *[str(files[m]) for m in ms], "-o", str(out)]
         argv += ["--steps", str(budget), *[x for s in ss for x in ("--seed", str(s))]]
         argv += ["--seed-dirs", *opts] + ([] if got is None else ["--resume"])
         name = f"{task}: train {', '.join(ms)}"
@@ -150,7 +151,7 @@ def build_plan(
 ) -> Plan:
     """Every step of the comparison, each marked done where its outputs are complete;
     ``steps`` is the training budget per task."""
-    exe = [sys.executable, "-m", "egospeedup"]
+
     plan = Plan()
     for task in tasks:
         d, budget = out / task, steps[task]
@@ -159,7 +160,7 @@ def build_plan(
             p = d / f"{name}.csv"
             plan.add(
                 f"{task}: {name}",
-                [*exe, "tempo", str(robot), str(human), "-o", str(p), *opts],
+                [*EXE, "tempo", str(robot), str(human), "-o", str(p), *opts],
                 [p],
                 p.is_file(),
             )
@@ -169,7 +170,7 @@ def build_plan(
         plan.add(
             f"{task}: DemoSpeedup proxy (H={PROXY_HORIZON})",
             [
-                *exe,
+                *EXE,
                 "train",
                 str(robot),
                 "-o",
@@ -189,7 +190,7 @@ def build_plan(
         plan.add(
             f"{task}: DemoSpeedup labels",
             [
-                *exe,
+                *EXE,
                 "entropy",
                 str(proxy),
                 str(robot),
@@ -208,7 +209,7 @@ def build_plan(
             opts = [str(d / o) if o.endswith(".csv") else o for o in opts]
             plan.add(
                 f"{task}: retime {m}",
-                [*exe, "retime", str(robot), *opts, "-o", str(f)],
+                [*EXE, "retime", str(robot), *opts, "-o", str(f)],
                 [f],
                 f.is_file(),
             )
@@ -225,7 +226,7 @@ def build_plan(
             plan.add(
                 f"{task}: eval {m}",
                 [
-                    *exe,
+                    *EXE,
                     "eval",
                     str(pol / m),
                     "--task",
@@ -241,7 +242,7 @@ def build_plan(
                 _evaluated(e, m, trials * len(seeds)),
             )
     evals = [str(out / t / "eval" / m) for t in tasks for m in [*RETIMED, *TRAINED]]
-    plan.add("report", [*exe, "report", *evals, "-o", str(out)], [out / "table1.md"], False)
+    plan.add("report", [*EXE, "report", *evals, "-o", str(out)], [out / "table1.md"], False)
     return plan
 
 

@@ -155,6 +155,13 @@ def save_checkpoint(path: Path, state: dict) -> None:
         torch.save(state, tmp)
 
 
+def checkpoint_step(path: str | Path) -> int:
+    """The optimiser steps a checkpoint file has trained (its ``step``)."""
+    import torch
+
+    return int(torch.load(path, map_location="cpu", weights_only=True)["step"])
+
+
 def load_checkpoint(run_dir: str | Path, device: str = "cpu") -> dict:
     """The checkpoint of a run directory, with ``config`` and ``meta`` decoded.
 

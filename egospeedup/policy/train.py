@@ -42,6 +42,7 @@ from egospeedup.policy.checkpoint import (
     CONFIG,
     RunMeta,
     build_model,
+    checkpoint_step,
     chunk_base,
     relative_frame,
     save_checkpoint,
@@ -377,7 +378,7 @@ def _check_specs(specs: list[MemberSpec], resume: bool) -> list[MemberSpec]:
                     + ", ".join(f"{c}={saved.to_dict()[c]}" for c in changed)
                     + "); start a new run instead"
                 )
-            trained = _checkpoint_step(ck)
+            trained = checkpoint_step(ck)
             if s.cfg.steps < trained:
                 raise UsageError(
                     f"--resume --steps {s.cfg.steps}: {s.run_dir} has already trained "
@@ -403,10 +404,6 @@ def _check_specs(specs: list[MemberSpec], resume: bool) -> list[MemberSpec]:
 def _explicit(spec: MemberSpec, field: str) -> bool:
     """Whether ``field`` of a resumed member was set by the caller (not left at its default)."""
     return getattr(spec.cfg, field) != getattr(TrainConfig(), field)
-
-
-def _checkpoint_step(path: Path) -> int:
-    return int(torch.load(path, map_location="cpu", weights_only=True)["step"])
 
 
 def train(
