@@ -15,7 +15,9 @@ prints what is left. Per task, under ``OUT/<task>/``:
   (``--autospeed 0.8:2.2``) from the plain robot file; each (method, seed) is planned on
   its own, so a finished one is never retrained and interrupted ones resume by step;
 - one evaluation per method (trials are reproducible per (configuration, seed), so the
-  per-method evaluations pair exactly as one joint evaluation would);
+  per-method evaluations pair exactly as one joint evaluation would), run as soon as
+  all of the method's policies are trained, before any further training, so a sitting
+  that stops early still ends with every result it could have;
 - finally ``egospeedup report`` over both tasks into ``OUT/``: table1.md, table2.md,
   failures.png, tempo.png.
 
@@ -70,15 +72,31 @@ class Step:
     argv: list[str]
     outputs: list[Path]
     done: bool = False
-    note: str = ""
+    ready: bool = True
+    """False while the step's inputs are still to be made (an evaluation whose policies
+    are not all trained, the report before every evaluation)."""
 
 
 @dataclass
 class Plan:
     steps: list[Step] = field(default_factory=list)
 
-    def add(self, name: str, argv: list[str], outputs: list[Path], done: bool) -> None:
-        self.steps.append(Step(name, argv, outputs, done))
+    def add(
+        self, name: str, argv: list[str], outputs: list[Path], done: bool, ready: bool = True
+    ) -> None:
+        self.steps.append(Step(name, argv, outputs, done, ready))
+
+    def evals(self) -> list[Step]:
+        return [s for s in self.steps if s.argv[len(EXE) : len(EXE) + 1] == ["eval"]]
+
+    def next_step(self) -> Step | None:
+        """The step to run next: an evaluation whose policies are all trained comes
+        before any further training (so each sitting ends with every result it can
+        have), otherwise the first step not done whose inputs exist; None when
+        everything is done."""
+        evals = [s for s in self.evals() if not s.done and s.ready]
+        left = [s for s in self.steps if not s.done and s.ready]
+        return (evals or left or [None])[0]
 
 
 def _trained_steps(run: Path) -> int | None:
@@ -223,6 +241,7 @@ def build_plan(
             plan.add(f"{task}: train every method", [], [pol], True)
         for m in [*RETIMED, *TRAINED]:
             e = d / "eval" / m
+            trained = [_trained_steps(pol / m / f"seed{s}") for s in seeds]
             plan.add(
                 f"{task}: eval {m}",
                 [
@@ -240,9 +259,16 @@ def build_plan(
                 ],
                 [e / "eval.json"],
                 _evaluated(e, m, trials * len(seeds)),
+                ready=all(got is not None and got >= budget for got in trained),
             )
     evals = [str(out / t / "eval" / m) for t in tasks for m in [*RETIMED, *TRAINED]]
-    plan.add("report", [*EXE, "report", *evals, "-o", str(out)], [out / "table1.md"], False)
+    plan.add(
+        "report",
+        [*EXE, "report", *evals, "-o", str(out)],
+        [out / "table1.md"],
+        False,
+        ready=all(s.done for s in plan.evals()),
+    )
     return plan
 
 
@@ -285,11 +311,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"paper: {done}/{len(plan.steps)} steps done, {len(left)} left", flush=True)
         if a.dry_run:
             for s in plan.steps:
-                print(f"  [{'x' if s.done else ' '}] {s.name}")
+                wait = "" if s.done or s.ready else "  (waits for its inputs)"
+                print(f"  [{'x' if s.done else ' '}] {s.name}{wait}")
             return 0
-        if not left:
+        step = plan.next_step()
+        if step is None:
+            if left:  # cannot happen with the plan's order; say so rather than loop
+                print(f"paper: nothing can run; waiting: {left[0].name}", file=sys.stderr)
+                return 1
             break
-        step = left[0]
         print(f"paper: {step.name}\n  $ {shlex.join(step.argv)}", flush=True)
         rc = subprocess.call(step.argv)
         if rc != 0:

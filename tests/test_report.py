@@ -225,6 +225,52 @@ def test_paper_plan_groups_policies_by_seed_and_resume_step(tmp_path):
     assert not [s for s in plan.steps if s.name.startswith("block: train") and s.done]
 
 
+def test_paper_runs_an_evaluation_as_soon_as_its_policies_are_trained(tmp_path):
+    """A method whose seeds are all trained is evaluated before any further training; an
+    evaluation waits for all of its seeds, and the report for every evaluation."""
+    import torch
+
+    from egospeedup.paper import build_plan
+
+    kw = dict(data=tmp_path / "data", steps={"block": 10}, seeds=[0, 1], trials=5)
+    kw |= dict(workers=1, jobs=1)
+    assert build_plan(tmp_path / "p", ["block"], **kw).next_step().name == "block: tempo"
+    pol = tmp_path / "p" / "block" / "policies"
+    for m, s, step in (("nominal", 0, 10), ("nominal", 1, 10), ("global2x", 0, 10)):
+        (pol / m / f"seed{s}").mkdir(parents=True)
+        torch.save({"step": step}, pol / m / f"seed{s}" / "checkpoint.pt")
+    plan = build_plan(tmp_path / "p", ["block"], **kw)
+    ready = {s.name: s.ready for s in plan.steps}
+    assert ready["block: eval nominal"] and not ready["block: eval global2x"]
+    assert not ready["report"] and ready["block: tempo"]
+    step = plan.next_step()
+    assert step.name == "block: eval nominal" and step.argv[step.argv.index("-o") + 1] == str(
+        tmp_path / "p" / "block" / "eval" / "nominal"
+    )
+    import json
+
+    from egospeedup.paper import RETIMED, TRAINED
+
+    for m in [*RETIMED, *TRAINED]:  # every policy trained and evaluated: the report is next
+        for s in (0, 1):
+            (pol / m / f"seed{s}").mkdir(parents=True, exist_ok=True)
+            torch.save({"step": 10}, pol / m / f"seed{s}" / "checkpoint.pt")
+        e = tmp_path / "p" / "block" / "eval" / m
+        e.mkdir(parents=True)
+        (e / "eval.json").write_text(json.dumps({"runs": [{"label": m, "trials": 10}]}))
+    d = tmp_path / "p" / "block"
+    for f in ["tempo", "tempo_global", "tempo_m5", "tempo_m10", "tempo_median", "labels"]:
+        (d / f"{f}.csv").write_text("x")
+    for m in RETIMED:
+        (d / f"{m}.h5").write_text("x")
+    (d / "proxy").mkdir()
+    torch.save({"step": 10}, d / "proxy" / "checkpoint.pt")
+    plan = build_plan(tmp_path / "p", ["block"], **kw)
+    assert all(s.ready for s in plan.steps) and all(s.done for s in plan.evals())
+    assert [s.name for s in plan.steps if not s.done] == ["report"]
+    assert plan.next_step().name == "report"
+
+
 def test_table1_paper_names_order_and_no_ablation_rows(evals):
     from egospeedup.eval.report import ABLATIONS, METHOD_NAMES
 
