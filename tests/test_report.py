@@ -296,3 +296,11 @@ def test_table2_marks_significant_changes(tmp_path):
     lines = [r for r in t.splitlines() if r.startswith("| ") and "---" not in r][1:]
     assert lines[1] == "| w/ Global | -66.7 pp\\* | +0.00 |"
     assert lines[2] == "| w/ M=5 | -8.3 pp | +0.00 |"
+
+
+def test_figures_follow_the_tables_order():
+    from egospeedup.eval.report import ABLATIONS, METHOD_NAMES, in_order
+
+    shown = {**METHOD_NAMES, **dict(ABLATIONS)}
+    got = in_order(["ego_global", "mine", "egospeedup", "nominal", "other", "global4x"], shown)
+    assert got == ["nominal", "global4x", "egospeedup", "ego_global", "mine", "other"]

@@ -429,8 +429,18 @@ def table2(
 
 
 # ----------------------------------------------------------------------------- figures
-def plot_failures_by_method(path: str | Path, evals: list[Evaluation]) -> Path:
-    """Failures by phase per method, one panel per task (the paper's Fig. 4)."""
+def in_order(labels: Sequence[str], names: dict[str, str]) -> list[str]:
+    """``labels`` in the order of ``names``' keys (the tables' order), others after them
+    in their own order."""
+    order = list(names)
+    return sorted(labels, key=lambda m: order.index(m) if m in order else len(order))
+
+
+def plot_failures_by_method(
+    path: str | Path, evals: list[Evaluation], names: dict[str, str] | None = None
+) -> Path:
+    """Failures by phase per method, one panel per task (the paper's Fig. 4). ``names``:
+    label -> the name on the axis; the bars follow its order, other labels after them."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -442,19 +452,22 @@ def plot_failures_by_method(path: str | Path, evals: list[Evaluation]) -> Path:
     by = _by_task(evals)
     fig, axes = plt.subplots(1, len(by), figsize=(5.5 * len(by), 4.2), squeeze=False)
     for ax, (task, e) in zip(axes[0], by.items()):
-        methods = e.labels
+        names = names or {}
+        methods = in_order(e.labels, names)
         bottom = np.zeros(len(methods))
         n = max(len(e.of(m)) for m in methods)
         for kind in e.failure_kinds:
             vals = np.array([sum(t["failure"] == kind for t in e.of(m)) for m in methods], float)
-            ax.bar(methods, vals, bottom=bottom, label=kind.replace("_", " "))
+            ax.bar(range(len(methods)), vals, bottom=bottom, label=kind.replace("_", " "))
             bottom += vals
         for i, tot in enumerate(bottom):
             ax.text(i, tot + 0.01 * n, f"{int(tot)}", ha="center", va="bottom", fontsize=8)
         ax.set_ylim(0, n * 1.05)
         ax.set_ylabel(f"failed trials (of {n})")
         ax.set_title(f"{task}: failures by phase")
-        ax.tick_params(axis="x", rotation=30)
+        ax.set_xticks(
+            range(len(methods)), [names.get(m, m) for m in methods], rotation=30, ha="right"
+        )
         ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     fig.tight_layout()
     return save_figure(fig, path, dpi=110)
@@ -601,9 +614,9 @@ def write_report(
         with atomic_output(out / "table2.md") as tmp:
             tmp.write_text(t2, encoding="utf-8")
         written.append(out / "table2.md")
-    written.append(plot_failures_by_method(out / "failures.png", evals))
+    shown = {**METHOD_NAMES, **dict(ABLATIONS)}  # figures in the tables' names and order
+    written.append(plot_failures_by_method(out / "failures.png", evals, shown))
     sources: dict[str, dict] = {k: {} for k in by}
-    shown = {**METHOD_NAMES, **dict(ABLATIONS)}  # the legend in the tables' names
     for e in evals:
         sources[e.task].update({shown.get(m, m): v for m, v in tempo_sources(e).items()})
     if any(sources.values()):
