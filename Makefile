@@ -116,6 +116,7 @@ PAPER_STEPS ?=
 
 # The paper's Table I and II on both tasks: every method x 2 training seeds, 50 held-out
 # configurations each, at each task's budget (TASK_STEPS; PAPER_STEPS=N for one budget).
-# Resumable: run it again and it skips every finished step.
+# Resumable: run it again and it skips every finished step. JOBS steps (one core each;
+# an evaluation takes its workers) run side by side, each logging to $(PAPER)/logs/.
 paper: install
 	$(PY) -m egospeedup.paper --out $(PAPER) $(if $(PAPER_STEPS),--steps $(PAPER_STEPS)) --trials $(TRIALS) --jobs $(JOBS)

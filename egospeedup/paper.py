@@ -12,14 +12,21 @@ prints what is left. Per task, under ``OUT/<task>/``:
   then ``entropy`` and ``retime --labels``);
 - policies: every method with the same budget and training seeds, in
   ``policies/<method>/seed<k>/``; SpeedAug-prior (``--speed-aug 1:3``) and AutoSpeed
-  (``--autospeed 0.8:2.2``) from the plain robot file; each (method, seed) is planned on
-  its own, so a finished one is never retrained and interrupted ones resume by step;
+  (``--autospeed 0.8:2.2``) from the plain robot file; each (method, seed) policy is
+  one ``train`` call, so a finished one is never retrained and an interrupted one
+  resumes from its checkpoint;
 - one evaluation per method (trials are reproducible per (configuration, seed), so the
   per-method evaluations pair exactly as one joint evaluation would), run as soon as
   all of the method's policies are trained, before any further training, so a sitting
   that stops early still ends with every result it could have;
 - finally ``egospeedup report`` over both tasks into ``OUT/``: table1.md, table2.md,
   failures.png, tempo.png.
+
+Steps run side by side up to ``--jobs`` CPU cores (a training takes one core, an
+evaluation its workers); a step starts once what it reads is made and nothing running
+writes it. Each step's output goes to ``OUT/logs/<step>.log``; the driver prints when
+each starts and ends. SIGTERM or Ctrl-C stops the running steps, which save what they
+have. One driver at a time per ``OUT`` (``OUT/.paper.pid``).
 
 Run: ``python -m egospeedup.paper --out runs/paper`` (``make paper``).
 """
@@ -68,6 +75,10 @@ PROXY_HORIZON = 32
 
 @dataclass
 class Step:
+    """One command of the plan. ``outputs``: what it writes (a train step: its run folder);
+    ``needs``: what it reads that another step makes. ``slots``: the CPU cores it keeps
+    busy (an evaluation's ``--workers``, lowered to what is free when it starts)."""
+
     name: str
     argv: list[str]
     outputs: list[Path]
@@ -75,28 +86,47 @@ class Step:
     ready: bool = True
     """False while the step's inputs are still to be made (an evaluation whose policies
     are not all trained, the report before every evaluation)."""
+    needs: list[Path] = field(default_factory=list)
+    slots: int = 1
+
+    def overlaps(self, other: Step) -> bool:
+        """Whether one of the two steps writes what the other reads or writes: they must
+        not run at the same time (two readers of one file may)."""
+
+        def near(a: Path, b: Path) -> bool:
+            return a == b or a.is_relative_to(b) or b.is_relative_to(a)
+
+        return any(near(a, b) for a in self.outputs for b in [*other.outputs, *other.needs]) or any(
+            near(a, b) for a in self.needs for b in other.outputs
+        )
 
 
 @dataclass
 class Plan:
     steps: list[Step] = field(default_factory=list)
 
-    def add(
-        self, name: str, argv: list[str], outputs: list[Path], done: bool, ready: bool = True
-    ) -> None:
-        self.steps.append(Step(name, argv, outputs, done, ready))
+    def add(self, name: str, argv: list[str], outputs: list[Path], done: bool, **kw) -> None:
+        self.steps.append(Step(name, argv, outputs, done, **kw))
 
     def evals(self) -> list[Step]:
         return [s for s in self.steps if s.argv[len(EXE) : len(EXE) + 1] == ["eval"]]
 
+    def runnable(self, running: list[Step] = ()) -> list[Step]:
+        """The steps that may start now, in the order to start them: not done, inputs
+        made, nothing in common with a ``running`` step. Evaluations whose policies are
+        all trained come first, before any further training (so each sitting ends with
+        every result it can have), then the plan's order."""
+        ok = [
+            s
+            for s in self.steps
+            if not s.done and s.ready and not any(s.overlaps(r) for r in running)
+        ]
+        evals = [s for s in ok if s in self.evals()]
+        return evals + [s for s in ok if s not in evals]
+
     def next_step(self) -> Step | None:
-        """The step to run next: an evaluation whose policies are all trained comes
-        before any further training (so each sitting ends with every result it can
-        have), otherwise the first step not done whose inputs exist; None when
-        everything is done."""
-        evals = [s for s in self.evals() if not s.done and s.ready]
-        left = [s for s in self.steps if not s.done and s.ready]
-        return (evals or left or [None])[0]
+        """The step to run next when one runs at a time; None when nothing can run."""
+        return (self.runnable() or [None])[0]
 
 
 def _trained_steps(run: Path) -> int | None:
@@ -116,35 +146,26 @@ def _trained_steps(run: Path) -> int | None:
 def _train_steps(
     task: str, pol: Path, files: dict[str, Path], budget: int, seeds: list[int], opts: list[str]
 ) -> list[Step]:
-    """The ``train`` calls that finish every (method, seed) policy of ``files`` (method ->
-    training file) under ``pol/<method>/seed<k>/``, skipping the finished ones.
-
-    One call trains several policies only when it can take them all as one group: fresh
-    policies of the same seeds together, and interrupted ones by the step their
-    checkpoints reached (policies resumed together must have stopped at the same step).
-    So a seed added later, or runs that stopped at different steps, resume correctly.
-    """
-    groups: dict[tuple[int | None, tuple[int, ...]], list[str]] = {}
-    for m in files:
-        by_step: dict[int | None, list[int]] = {}
-        for s in seeds:
-            got = _trained_steps(pol / m / f"seed{s}")
-            if got is None or got < budget:
-                by_step.setdefault(got, []).append(s)
-        for got, ss in by_step.items():
-            groups.setdefault((got, tuple(ss)), []).append(m)
+    """One ``train`` call per (method, seed) policy of ``files`` (method -> training file)
+    not yet trained to ``budget``, writing ``pol/<method>/seed<k>/`` (``--seed-dirs``);
+    an interrupted one resumes from its checkpoint. One policy per process: on a CPU a
+    vmapped group of K members costs about K lone runs, so the driver gains nothing by
+    grouping and, running the calls side by side, never leaves a core idle while one
+    policy of a group finishes later than the others; a seed added later, or runs that
+    stopped at different steps, resume on their own."""
     steps = []
-    for (got, ss), ms in groups.items():
-        out = pol if len(ms) > 1 else pol / ms[0]
-        argv = [*EXE, "train", *[str(files[m]) for m in ms], "-o", str(out)]
-        argv += ["--steps", str(budget), *[x for s in ss for x in ("--seed", str(s))]]
-        argv += ["--seed-dirs", *opts] + ([] if got is None else ["--resume"])
-        name = f"{task}: train {', '.join(ms)}"
-        if list(ss) != list(seeds):
-            name += f" (seed {', '.join(map(str, ss))})"
-        if got is not None:
-            name += f" (resumed from step {got})"
-        steps.append(Step(name, argv, [pol / m for m in ms]))
+    for m, f in files.items():
+        for k in seeds:
+            run = pol / m / f"seed{k}"
+            got = _trained_steps(run)
+            if got is not None and got >= budget:
+                continue
+            argv = [*EXE, "train", str(f), "-o", str(pol / m), "--steps", str(budget)]
+            argv += ["--seed", str(k), "--seed-dirs", *opts]
+            argv += [] if got is None else ["--resume"]
+            name = f"{task}: train {m} (seed {k})"
+            name += "" if got is None else f" (resumed from step {got})"
+            steps.append(Step(name, argv, [run], ready=f.is_file(), needs=[f]))
     return steps
 
 
@@ -165,10 +186,11 @@ def build_plan(
     seeds: list[int],
     trials: int,
     workers: int,
-    jobs: int,
+    threads: int = 1,
 ) -> Plan:
-    """Every step of the comparison, each marked done where its outputs are complete;
-    ``steps`` is the training budget per task."""
+    """Every step of the comparison, each marked done where its outputs are complete and
+    ready where its inputs are; ``steps`` is the training budget per task, ``threads``
+    the torch threads of each training process."""
 
     plan = Plan()
     for task in tasks:
@@ -184,55 +206,39 @@ def build_plan(
             )
         proxy = d / "proxy"
         got = _trained_steps(proxy)
-        ok, started = got is not None and got >= budget, got is not None
+        ok = got is not None and got >= budget
         plan.add(
             f"{task}: DemoSpeedup proxy (H={PROXY_HORIZON})",
-            [
-                *EXE,
-                "train",
-                str(robot),
-                "-o",
-                str(proxy),
-                "--steps",
-                str(budget),
-                "--horizon",
-                str(PROXY_HORIZON),
-                "--seed",
-                "0",
-            ]
-            + (["--resume"] if started and not ok else []),
-            [proxy / "checkpoint.pt"],
+            [*EXE, "train", str(robot), "-o", str(proxy), "--steps", str(budget)]
+            + ["--horizon", str(PROXY_HORIZON), "--seed", "0", "--threads", str(threads)]
+            + (["--resume"] if got is not None and not ok else []),
+            [proxy],
             ok,
         )
         labels = d / "labels.csv"
+        argv = [*EXE, "entropy", str(proxy), str(robot), "-o", str(labels), "--seed", "0"]
         plan.add(
             f"{task}: DemoSpeedup labels",
-            [
-                *EXE,
-                "entropy",
-                str(proxy),
-                str(robot),
-                "-o",
-                str(labels),
-                "--seed",
-                "0",
-                "--plot",
-                str(d / "labels.png"),
-            ],
+            [*argv, "--plot", str(d / "labels.png")],
             [labels],
             labels.is_file(),
+            ready=ok,
+            needs=[proxy],
         )
         for m, opts in RETIMED.items():
             f = d / f"{m}.h5"
+            src = [d / o for o in opts if o.endswith(".csv")]
             opts = [str(d / o) if o.endswith(".csv") else o for o in opts]
             plan.add(
                 f"{task}: retime {m}",
                 [*EXE, "retime", str(robot), *opts, "-o", str(f)],
                 [f],
                 f.is_file(),
+                ready=all(p.is_file() for p in src),
+                needs=src,
             )
         pol = d / "policies"
-        common = ["--jobs", str(jobs), "--threads", str(jobs)]
+        common = ["--threads", str(threads)]
         todo = _train_steps(task, pol, {m: d / f"{m}.h5" for m in RETIMED}, budget, seeds, common)
         for m, opts in TRAINED.items():
             todo += _train_steps(task, pol, {m: robot}, budget, seeds, [*opts, *common])
@@ -242,37 +248,148 @@ def build_plan(
         for m in [*RETIMED, *TRAINED]:
             e = d / "eval" / m
             trained = [_trained_steps(pol / m / f"seed{s}") for s in seeds]
+            argv = [*EXE, "eval", str(pol / m), "--task", task, "--trials", str(trials)]
             plan.add(
                 f"{task}: eval {m}",
-                [
-                    *EXE,
-                    "eval",
-                    str(pol / m),
-                    "--task",
-                    task,
-                    "--trials",
-                    str(trials),
-                    "--workers",
-                    str(workers),
-                    "-o",
-                    str(e),
-                ],
-                [e / "eval.json"],
+                [*argv, "--workers", str(workers), "-o", str(e)],
+                [e],
                 _evaluated(e, m, trials * len(seeds)),
                 ready=all(got is not None and got >= budget for got in trained),
+                needs=[pol / m],
+                slots=workers,
             )
-    evals = [str(out / t / "eval" / m) for t in tasks for m in [*RETIMED, *TRAINED]]
+    evals = [out / t / "eval" / m for t in tasks for m in [*RETIMED, *TRAINED]]
     plan.add(
         "report",
-        [*EXE, "report", *evals, "-o", str(out)],
-        [out / "table1.md"],
+        [*EXE, "report", *map(str, evals), "-o", str(out)],
+        [out / "table1.md", out / "table2.md", out / "failures.png", out / "tempo.png"],
         False,
         ready=all(s.done for s in plan.evals()),
+        needs=evals,
     )
     return plan
 
 
+def _slug(name: str) -> str:
+    """A step's log file name: ``block: train nominal (seed 1)`` -> ``block_train_nominal_seed1``
+    (the resume suffix dropped, so a resumed step appends to the same log)."""
+    name = name.split(" (resumed")[0]
+    return "_".join("".join(c if c.isalnum() else " " for c in name).split()).replace(
+        "seed_", "seed"
+    )
+
+
+def _with_workers(argv: list[str], n: int) -> list[str]:
+    i = argv.index("--workers")
+    return [*argv[: i + 1], str(n), *argv[i + 2 :]]
+
+
+class _Stop(Exception):
+    """SIGTERM to the driver: stop the running steps (they save) and leave."""
+
+
+def run_plan(build, jobs: int, logs: Path, t0: float) -> int:
+    """Run the plan's steps, up to ``jobs`` CPU cores' worth at a time, until none is left.
+
+    ``build()`` re-reads the plan from disk after every step that ends, so what a finished
+    step made (a trained policy, a table) makes the next steps ready. Each step's output
+    goes to ``logs/<step>.log``; the driver prints when each starts and ends. A failed
+    step stops new starts; the running ones finish. SIGTERM or Ctrl-C stops the running
+    steps, which save what they have (training saves its checkpoints), so a later run
+    continues from there. Returns the exit status."""
+    import os
+    import signal
+
+    logs.mkdir(parents=True, exist_ok=True)
+    running: dict[subprocess.Popen, tuple[Step, float]] = {}
+    failed: list[str] = []
+
+    def on_term(signum: int, frame: object) -> None:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        raise _Stop
+
+    previous = signal.signal(signal.SIGTERM, on_term)
+    try:
+        while True:
+            plan = build()
+            busy = [s for s, _ in running.values()]
+            free = jobs - sum(s.slots for s in busy)
+            if not failed:
+                for step in plan.runnable(busy):
+                    want = min(step.slots, jobs)
+                    if step in plan.evals() and free >= 1:
+                        want = min(want, free)  # an evaluation takes the cores that are free
+                    if want > free:
+                        continue
+                    argv = _with_workers(step.argv, want) if "--workers" in step.argv else step.argv
+                    step.slots = want
+                    log = logs / f"{_slug(step.name)}.log"
+                    with log.open("a", encoding="utf-8") as fh:
+                        fh.write(f"$ {shlex.join(argv)}\n")
+                        fh.flush()
+                        env = {**os.environ, "OMP_NUM_THREADS": str(want)}
+                        proc = subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT, env=env)
+                    running[proc] = (step, time.time())
+                    busy.append(step)
+                    free -= want
+                    print(f"paper: started  {step.name}  (log: {log})", flush=True)
+            if not running:  # nothing started, nothing left running
+                if failed:
+                    print(f"paper: stopped after a failure: {'; '.join(failed)}", file=sys.stderr)
+                    return 1
+                waiting = [x.name for x in plan.steps if not x.done]
+                if not waiting:
+                    return 0
+                print(f"paper: nothing can run; waiting: {waiting[0]}", file=sys.stderr)
+                return 1
+            while not any(p.poll() is not None for p in running):
+                time.sleep(1.0)
+            for proc in [p for p in running if p.returncode is not None]:
+                step, since = running.pop(proc)
+                took = _took(time.time() - since)
+                if proc.returncode == 0:
+                    print(f"paper: finished {step.name} in {took}", flush=True)
+                    if step.name == "report":
+                        print(f"paper: done in {_took(time.time() - t0)}", flush=True)
+                        return 0
+                else:
+                    log = logs / f"{_slug(step.name)}.log"
+                    tail = log.read_text(encoding="utf-8", errors="replace").splitlines()[-3:]
+                    failed.append(f"{step.name} (exit {proc.returncode}, log: {log})")
+                    print(
+                        f"paper: step failed (exit {proc.returncode}): {step.name}; its log "
+                        f"{log} ends:\n"
+                        + "\n".join(f"  {line}" for line in tail)
+                        + (
+                            f"\npaper: waiting for the {len(running)} running step(s) to end"
+                            if running
+                            else ""
+                        ),
+                        file=sys.stderr,
+                        flush=True,
+                    )
+    except (KeyboardInterrupt, _Stop) as e:
+        for proc in running:  # training saves on SIGTERM and ignores a second one
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+        for proc, (step, _) in running.items():
+            proc.wait()
+            print(f"paper: stopped  {step.name} (exit {proc.returncode})", file=sys.stderr)
+        print("paper: interrupted; run it again to continue", file=sys.stderr)
+        return 143 if isinstance(e, _Stop) else 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _took(seconds: float) -> str:
+    m, s = divmod(int(seconds), 60)
+    h, m = divmod(m, 60)
+    return f"{h} h {m:02d} min" if h else f"{m} min {s:02d} s"
+
+
 def main(argv: list[str] | None = None) -> int:
+    import os
+
     ap = argparse.ArgumentParser(
         prog="python -m egospeedup.paper", description=__doc__.split("\n")[0]
     )
@@ -289,14 +406,25 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--trials", type=int, default=50)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--workers", type=int, default=2, help="processes per evaluation")
+    ap.add_argument(
+        "--jobs",
+        type=int,
+        default=2,
+        help="CPU cores to keep busy: steps run side by side up to this many "
+        "(a training takes one, an evaluation its workers)",
+    )
     ap.add_argument("--dry-run", action="store_true", help="print the plan and stop")
     a = ap.parse_args(argv)
+    for opt in ("steps", "trials", "workers", "jobs"):
+        v = getattr(a, opt)
+        if v is not None and v < 1:
+            ap.error(f"--{opt} must be at least 1, got {v}")
     tasks = a.task or list(TASK_NAMES)
-    t0 = time.time()
-    while True:
-        plan = build_plan(
+    threads = max(1, (os.cpu_count() or 1) // a.jobs)
+
+    def build() -> Plan:
+        return build_plan(
             a.out,
             tasks,
             data=a.data,
@@ -304,34 +432,41 @@ def main(argv: list[str] | None = None) -> int:
             seeds=a.seeds,
             trials=a.trials,
             workers=a.workers,
-            jobs=a.jobs,
+            threads=threads,
         )
-        left = [s for s in plan.steps if not s.done]
-        done = len(plan.steps) - len(left)
-        print(f"paper: {done}/{len(plan.steps)} steps done, {len(left)} left", flush=True)
-        if a.dry_run:
-            for s in plan.steps:
-                wait = "" if s.done or s.ready else "  (waits for its inputs)"
-                print(f"  [{'x' if s.done else ' '}] {s.name}{wait}")
-            return 0
-        step = plan.next_step()
-        if step is None:
-            if left:  # cannot happen with the plan's order; say so rather than loop
-                print(f"paper: nothing can run; waiting: {left[0].name}", file=sys.stderr)
-                return 1
-            break
-        print(f"paper: {step.name}\n  $ {shlex.join(step.argv)}", flush=True)
-        rc = subprocess.call(step.argv)
-        if rc != 0:
+
+    plan = build()
+    left = [s for s in plan.steps if not s.done]
+    done = len(plan.steps) - len(left)
+    print(f"paper: {done}/{len(plan.steps)} steps done, {len(left)} left", flush=True)
+    if a.dry_run:
+        for s in plan.steps:
+            wait = "" if s.done or s.ready else "  (waits for its inputs)"
+            print(f"  [{'x' if s.done else ' '}] {s.name}{wait}")
+        return 0
+    lock = a.out / ".paper.pid"
+    try:
+        other = int(lock.read_text())
+        os.kill(other, 0)
+    except (OSError, ValueError):
+        pass
+    else:
+        if other != os.getpid():
             print(
-                f"paper: step failed (exit {rc}): {step.name}; fix it and run again",
+                f"paper: another driver (pid {other}) is running on {a.out}; "
+                f"stop it first, or delete {lock} if it is stale",
                 file=sys.stderr,
             )
-            return rc
-        if step.name == "report":
-            break
-    print(f"paper: finished in {time.time() - t0:.0f} s; tables in {a.out}", flush=True)
-    return 0
+            return 1
+    a.out.mkdir(parents=True, exist_ok=True)
+    lock.write_text(str(os.getpid()))
+    try:
+        rc = run_plan(build, a.jobs, a.out / "logs", time.time())
+    finally:
+        lock.unlink(missing_ok=True)
+    if rc == 0:
+        print(f"paper: tables in {a.out}", flush=True)
+    return rc
 
 
 if __name__ == "__main__":

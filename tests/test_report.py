@@ -165,14 +165,14 @@ def test_report_pools_one_method_over_sampling_seeds(tmp_path, cli):
 
 
 def test_paper_plan_skips_what_is_done(tmp_path):
-    from egospeedup.paper import build_plan
+    from egospeedup.paper import RETIMED, TRAINED, build_plan
 
     kw = dict(data=tmp_path / "data", steps={"block": 10, "rope": 20}, seeds=[0, 1], trials=5)
-    kw |= dict(workers=1, jobs=1)
+    kw |= dict(workers=1)
     both = build_plan(tmp_path / "p", ["block", "rope"], **kw)
     for task, n in (("block", "10"), ("rope", "20")):  # each task trains at its own budget
         trains = [s.argv for s in both.steps if s.name.startswith(f"{task}: train")]
-        assert len(trains) == 3, trains  # the retimed methods, SpeedAug, AutoSpeed
+        assert len(trains) == 2 * len([*RETIMED, *TRAINED]), trains  # one per (method, seed)
         assert all(a[a.index("--steps") + 1] == n for a in trains)
     plan = build_plan(tmp_path / "p", ["block"], **kw)
     assert not any(s.done for s in plan.steps)
@@ -184,9 +184,9 @@ def test_paper_plan_skips_what_is_done(tmp_path):
     assert [s.name for s in plan.steps if s.done] == ["block: tempo"]
 
 
-def test_paper_plan_groups_policies_by_seed_and_resume_step(tmp_path):
-    """A seed added later, and runs interrupted at different steps, each get a `train`
-    call that can take them: one call per (seeds, step reached) group."""
+def test_paper_plan_trains_each_policy_in_its_own_call(tmp_path):
+    """One `train` call per (method, seed): a seed added later, or runs interrupted at
+    different steps, each resume on their own, and a finished one is skipped."""
     import torch
 
     from egospeedup.paper import build_plan
@@ -196,44 +196,48 @@ def test_paper_plan_groups_policies_by_seed_and_resume_step(tmp_path):
         (pol / m / f"seed{s}").mkdir(parents=True)
         torch.save({"step": step}, pol / m / f"seed{s}" / "checkpoint.pt")
     kw = dict(data=tmp_path / "data", steps={"block": 10}, seeds=[0, 1], trials=5)
-    plan = build_plan(tmp_path / "p", ["block"], workers=1, jobs=2, **kw)
-    trains = {s.name: s.argv for s in plan.steps if s.name.startswith("block: train")}
-    names = sorted(trains)
-    assert names == [
-        "block: train autospeed",
-        "block: train global2x (seed 0) (resumed from step 4)",
-        "block: train global4x, egospeedup, ego_global, ego_m5, ego_m10, ego_median, demospeedup",
-        "block: train nominal, global2x (seed 1)",
-        "block: train speedaug (seed 1)",
-    ], names
+    plan = build_plan(tmp_path / "p", ["block"], workers=1, threads=3, **kw)
+    trains = {s.name: s for s in plan.steps if s.name.startswith("block: train")}
+    assert "block: train nominal (seed 0)" not in trains  # finished
+    assert "block: train speedaug (seed 0)" not in trains
+    assert len(trains) == 22 - 2
 
     def seeds(argv):
         return [argv[i + 1] for i, a in enumerate(argv) if a == "--seed"]
 
-    fresh = trains["block: train nominal, global2x (seed 1)"]
-    assert seeds(fresh) == ["1"] and "--seed-dirs" in fresh and "--resume" not in fresh
-    assert fresh[fresh.index("-o") + 1] == str(pol)  # several files: pol/<stem>/seed1
-    res = trains["block: train global2x (seed 0) (resumed from step 4)"]
-    assert (
-        seeds(res) == ["0"]
-        and "--resume" in res
-        and res[res.index("-o") + 1] == str(pol / "global2x")
-    )
-    aug = trains["block: train speedaug (seed 1)"]
+    fresh = trains["block: train nominal (seed 1)"]
+    a = fresh.argv
+    assert seeds(a) == ["1"] and "--seed-dirs" in a and "--resume" not in a
+    assert a[a.index("-o") + 1] == str(pol / "nominal") and a[a.index("--threads") + 1] == "3"
+    assert fresh.outputs == [pol / "nominal" / "seed1"] and not fresh.ready  # no nominal.h5 yet
+    res = trains["block: train global2x (seed 0) (resumed from step 4)"].argv
+    assert seeds(res) == ["0"] and "--resume" in res
+    assert "--resume" not in trains["block: train global2x (seed 1)"].argv
+    aug = trains["block: train speedaug (seed 1)"].argv
     assert aug[aug.index("-o") + 1] == str(pol / "speedaug") and "--speed-aug" in aug
-    assert seeds(trains["block: train autospeed"]) == ["0", "1"]
+    assert {seeds(trains[f"block: train autospeed (seed {k})"].argv)[0] for k in (0, 1)} == {
+        "0",
+        "1",
+    }
+    assert not trains["block: train speedaug (seed 1)"].ready  # no data/block/robot.h5 here
+    (tmp_path / "data" / "block").mkdir(parents=True)
+    (tmp_path / "data" / "block" / "robot.h5").write_text("x")
+    plan = build_plan(tmp_path / "p", ["block"], workers=1, threads=3, **kw)
+    ready = {s.name: s.ready for s in plan.steps}
+    assert ready["block: train speedaug (seed 1)"] and not ready["block: train nominal (seed 1)"]
     assert not [s for s in plan.steps if s.name.startswith("block: train") and s.done]
 
 
 def test_paper_runs_an_evaluation_as_soon_as_its_policies_are_trained(tmp_path):
     """A method whose seeds are all trained is evaluated before any further training; an
     evaluation waits for all of its seeds, and the report for every evaluation."""
+    import json
+
     import torch
 
-    from egospeedup.paper import build_plan
+    from egospeedup.paper import RETIMED, TRAINED, build_plan
 
-    kw = dict(data=tmp_path / "data", steps={"block": 10}, seeds=[0, 1], trials=5)
-    kw |= dict(workers=1, jobs=1)
+    kw = dict(data=tmp_path / "data", steps={"block": 10}, seeds=[0, 1], trials=5, workers=1)
     assert build_plan(tmp_path / "p", ["block"], **kw).next_step().name == "block: tempo"
     pol = tmp_path / "p" / "block" / "policies"
     for m, s, step in (("nominal", 0, 10), ("nominal", 1, 10), ("global2x", 0, 10)):
@@ -247,10 +251,10 @@ def test_paper_runs_an_evaluation_as_soon_as_its_policies_are_trained(tmp_path):
     assert step.name == "block: eval nominal" and step.argv[step.argv.index("-o") + 1] == str(
         tmp_path / "p" / "block" / "eval" / "nominal"
     )
-    import json
-
-    from egospeedup.paper import RETIMED, TRAINED
-
+    # ... but not while one of its policies is still being written
+    training = next(s for s in plan.steps if s.name == "block: train global2x (seed 1)")
+    evals = [s.name for s in plan.runnable([training]) if "eval" in s.name]
+    assert evals == ["block: eval nominal"]
     for m in [*RETIMED, *TRAINED]:  # every policy trained and evaluated: the report is next
         for s in (0, 1):
             (pol / m / f"seed{s}").mkdir(parents=True, exist_ok=True)
@@ -269,6 +273,83 @@ def test_paper_runs_an_evaluation_as_soon_as_its_policies_are_trained(tmp_path):
     assert all(s.ready for s in plan.steps) and all(s.done for s in plan.evals())
     assert [s.name for s in plan.steps if not s.done] == ["report"]
     assert plan.next_step().name == "report"
+
+
+def _timed_step(tmp_path, name, out, *, needs=(), code=0, sleep=0.4):
+    """A step that logs its start and end to tmp_path/times, sleeps, writes ``out``, exits
+    with ``code``."""
+    import sys
+
+    from egospeedup.paper import Step
+
+    script = (
+        "import pathlib, sys, time; t = pathlib.Path(sys.argv[1]); "
+        "f = t.open('a'); f.write(f'start {sys.argv[2]} {time.time()}\\n'); f.flush(); "
+        f"time.sleep({sleep}); pathlib.Path(sys.argv[3]).write_text('x'); "
+        "f.write(f'end {sys.argv[2]} {time.time()}\\n'); f.close(); "
+        f"sys.exit({code})"
+    )
+    argv = [sys.executable, "-c", script, str(tmp_path / "times"), name, str(out)]
+    return Step(name, argv, [out], out.is_file(), all(n.is_file() for n in needs), list(needs))
+
+
+def _times(tmp_path):
+    ev = {}
+    for line in (tmp_path / "times").read_text().splitlines():
+        kind, name, t = line.split()
+        ev[(kind, name)] = float(t)
+    return ev
+
+
+def test_paper_driver_runs_steps_side_by_side_up_to_jobs(tmp_path, capsys):
+    from egospeedup.paper import Plan, run_plan
+
+    f = {k: tmp_path / f"{k}.out" for k in "abcd"}
+
+    def build():
+        return Plan(
+            [
+                _timed_step(tmp_path, "a", f["a"]),
+                _timed_step(tmp_path, "b", f["b"], sleep=1.0),
+                _timed_step(tmp_path, "c", f["c"]),
+                _timed_step(tmp_path, "d", f["d"], needs=[f["a"]]),  # waits for a's file
+            ]
+        )
+
+    assert run_plan(build, 2, tmp_path / "logs", 0.0) == 0
+    ev = _times(tmp_path)
+    assert all(f[k].is_file() for k in "abcd")
+    spans = [(ev[("start", k)], ev[("end", k)]) for k in "abcd"]
+    for k, (t0, _) in zip("abcd", spans):  # never more than 2 at once
+        assert sum(s <= t0 < e for s, e in spans) <= 2, k
+    assert ev[("start", "c")] < ev[("end", "b")]  # c took the slot a freed, beside b
+    assert ev[("start", "d")] >= ev[("end", "a")]
+    out = capsys.readouterr().out
+    assert "paper: started  a" in out and "paper: finished d" in out
+    assert (tmp_path / "logs" / "a.log").read_text().startswith("$ ")
+    assert run_plan(build, 2, tmp_path / "logs", 0.0) == 0  # all done: nothing runs again
+    assert len(_times(tmp_path)) == 8
+
+
+def test_paper_driver_stops_starting_steps_after_a_failure(tmp_path, capsys):
+    from egospeedup.paper import Plan, run_plan
+
+    f = {k: tmp_path / f"{k}.out" for k in "xyz"}
+
+    def build():
+        return Plan(
+            [
+                _timed_step(tmp_path, "x", f["x"], code=3, sleep=0.1),
+                _timed_step(tmp_path, "y", f["y"], sleep=0.6),
+                _timed_step(tmp_path, "z", f["z"]),
+            ]
+        )
+
+    assert run_plan(build, 2, tmp_path / "logs", 0.0) == 1
+    ev = _times(tmp_path)
+    assert ("end", "y") in ev and ("start", "z") not in ev  # y finished; z never started
+    err = capsys.readouterr().err
+    assert "step failed (exit 3): x" in err and "stopped after a failure" in err
 
 
 def test_table1_paper_names_order_and_no_ablation_rows(evals):
@@ -304,3 +385,16 @@ def test_figures_follow_the_tables_order():
     shown = {**METHOD_NAMES, **dict(ABLATIONS)}
     got = in_order(["ego_global", "mine", "egospeedup", "nominal", "other", "global4x"], shown)
     assert got == ["nominal", "global4x", "egospeedup", "ego_global", "mine", "other"]
+
+
+def test_paper_driver_refuses_a_second_driver_on_one_folder(tmp_path, capsys):
+    import os
+
+    from egospeedup.paper import main
+
+    (tmp_path / "p").mkdir()
+    (tmp_path / "p" / ".paper.pid").write_text(str(os.getppid()))  # a live process
+    argv = ["--out", str(tmp_path / "p"), "--data", str(tmp_path / "d"), "--task", "block"]
+    assert main(argv) == 1
+    assert "another driver" in capsys.readouterr().err
+    assert sorted(p.name for p in (tmp_path / "p").iterdir()) == [".paper.pid"]  # nothing run
