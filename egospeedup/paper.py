@@ -369,7 +369,15 @@ def run_plan(build, jobs: int, logs: Path, t0: float) -> int:
                         flush=True,
                     )
     except (KeyboardInterrupt, _Stop) as e:
-        for proc in running:  # training saves on SIGTERM and ignores a second one
+        # Ctrl-C reaches the whole foreground group: the steps stop by themselves (a
+        # second signal could cut a training's save short), so they get a grace period
+        # first; SIGTERM to the driver is passed on at once (training saves on SIGTERM
+        # and ignores a second one, as when the whole group was signalled).
+        grace = 0.0 if isinstance(e, _Stop) else 30.0
+        until = time.time() + grace
+        while time.time() < until and any(p.poll() is None for p in running):
+            time.sleep(0.2)
+        for proc in running:
             if proc.poll() is None:
                 proc.send_signal(signal.SIGTERM)
         for proc, (step, _) in running.items():

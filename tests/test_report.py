@@ -398,3 +398,43 @@ def test_paper_driver_refuses_a_second_driver_on_one_folder(tmp_path, capsys):
     assert main(argv) == 1
     assert "another driver" in capsys.readouterr().err
     assert sorted(p.name for p in (tmp_path / "p").iterdir()) == [".paper.pid"]  # nothing run
+
+
+def test_paper_driver_passes_sigterm_on_and_starts_nothing_more(tmp_path, capsys):
+    """SIGTERM to the driver reaches each running step (training saves on it), and no
+    further step starts."""
+    import os
+    import signal
+    import sys
+    import threading
+
+    from egospeedup.paper import Plan, Step, run_plan
+
+    saved, started = tmp_path / "saved", tmp_path / "started"
+    script = (
+        "import pathlib, signal, sys, time\n"
+        "def stop(*_):\n"
+        f"    pathlib.Path({str(saved)!r}).write_text('x'); sys.exit(5)\n"
+        "signal.signal(signal.SIGTERM, stop)\n"
+        f"pathlib.Path({str(started)!r}).write_text('x')\n"
+        "time.sleep(60)\n"
+    )
+    later = _timed_step(tmp_path, "later", tmp_path / "later.out")
+
+    def build():
+        return Plan([Step("long", [sys.executable, "-c", script], [tmp_path / "long"]), later])
+
+    def kill_when_started():
+        for _ in range(200):
+            if started.is_file():
+                break
+            threading.Event().wait(0.05)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    before = signal.getsignal(signal.SIGTERM)
+    threading.Thread(target=kill_when_started, daemon=True).start()
+    assert run_plan(build, 1, tmp_path / "logs", 0.0) == 143
+    assert saved.is_file() and not (tmp_path / "times").exists()  # "later" never started
+    err = capsys.readouterr().err
+    assert "paper: stopped  long (exit 5)" in err and "run it again to continue" in err
+    assert signal.getsignal(signal.SIGTERM) == before  # the previous handler is back
