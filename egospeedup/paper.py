@@ -69,6 +69,8 @@ EXE = [sys.executable, "-m", "egospeedup"]
 """How every step runs: the ``egospeedup`` CLI of this interpreter."""
 TRAINED = {"speedaug": ["--speed-aug", "1:3"], "autospeed": ["--autospeed", "0.8:2.2"]}
 """Methods that change the training, not the data: trained from the plain robot file."""
+METHODS = (*RETIMED, *TRAINED)
+"""Every method of both tables (its label: its run and evaluation folders' name)."""
 PROXY_HORIZON = 32
 """DemoSpeedup's proxy chunk: twice the final H = 16 (the original's 'geometric consistency')."""
 
@@ -88,17 +90,31 @@ class Step:
     are not all trained, the report before every evaluation)."""
     needs: list[Path] = field(default_factory=list)
     slots: int = 1
+    skip: str = ""
+    """Why the step is not run although not done (e.g. every evaluation that reads what
+    it makes is finished); empty for a step that is part of the work left."""
+
+    @property
+    def left(self) -> bool:
+        """Part of the work still to do: neither done nor skipped."""
+        return not self.done and not self.skip
 
     def overlaps(self, other: Step) -> bool:
         """Whether one of the two steps writes what the other reads or writes: they must
         not run at the same time (two readers of one file may)."""
 
-        def near(a: Path, b: Path) -> bool:
-            return a == b or a.is_relative_to(b) or b.is_relative_to(a)
+        return any(
+            _near(a, b) for a in self.outputs for b in [*other.outputs, *other.needs]
+        ) or any(_near(a, b) for a in self.needs for b in other.outputs)
 
-        return any(near(a, b) for a in self.outputs for b in [*other.outputs, *other.needs]) or any(
-            near(a, b) for a in self.needs for b in other.outputs
-        )
+    def feeds(self, other: Step) -> bool:
+        """Whether this step makes something ``other`` reads."""
+        return any(_near(a, b) for a in self.outputs for b in other.needs)
+
+
+def _near(a: Path, b: Path) -> bool:
+    """One path is the other or lies inside it."""
+    return a == b or a.is_relative_to(b) or b.is_relative_to(a)
 
 
 @dataclass
@@ -117,12 +133,27 @@ class Plan:
         all trained come first, before any further training (so each sitting ends with
         every result it can have), then the plan's order."""
         ok = [
-            s
-            for s in self.steps
-            if not s.done and s.ready and not any(s.overlaps(r) for r in running)
+            s for s in self.steps if s.left and s.ready and not any(s.overlaps(r) for r in running)
         ]
         evals = [s for s in ok if s in self.evals()]
         return evals + [s for s in ok if s not in evals]
+
+    def skip_unneeded(self, roots: list[Step], why: str) -> None:
+        """Mark ``why`` on every step left that no root needs: the roots, and whatever a
+        needed step that is not done reads, are needed (a finished evaluation needs
+        nothing more, so the policies, retimed files and tables behind it are not made
+        again when they are missing, e.g. on a fresh clone that holds only eval.json)."""
+        needed, todo = {id(s) for s in roots}, [s for s in roots if not s.done]
+        while todo:
+            step = todo.pop()
+            for s in self.steps:
+                if id(s) not in needed and s.feeds(step):
+                    needed.add(id(s))
+                    if not s.done:
+                        todo.append(s)
+        for s in self.steps:
+            if id(s) not in needed and s.left:
+                s.skip = why
 
     def next_step(self) -> Step | None:
         """The step to run next when one runs at a time; None when nothing can run."""
@@ -187,12 +218,18 @@ def build_plan(
     trials: int,
     workers: int,
     threads: int = 1,
+    methods: list[str] | None = None,
 ) -> Plan:
     """Every step of the comparison, each marked done where its outputs are complete and
     ready where its inputs are; ``steps`` is the training budget per task, ``threads``
-    the torch threads of each training process."""
+    the torch threads of each training process. ``methods``: evaluate only these (of
+    :data:`METHODS`; default all); the report then covers them and every method already
+    evaluated. A step that no evaluation left needs is skipped (``Step.skip``): once a
+    method is evaluated its policies, retimed file and tempo table are not needed, so a
+    folder that holds only finished ``eval.json`` files resumes without retraining."""
 
     plan = Plan()
+    order = [*(methods or []), *(m for m in METHODS if m not in (methods or []))]
     for task in tasks:
         d, budget = out / task, steps[task]
         robot, human = data / task / "robot.h5", data / task / "human.csv"
@@ -239,13 +276,14 @@ def build_plan(
             )
         pol = d / "policies"
         common = ["--threads", str(threads)]
-        todo = _train_steps(task, pol, {m: d / f"{m}.h5" for m in RETIMED}, budget, seeds, common)
-        for m, opts in TRAINED.items():
-            todo += _train_steps(task, pol, {m: robot}, budget, seeds, [*opts, *common])
+        todo = []
+        for m in order:
+            f = robot if m in TRAINED else d / f"{m}.h5"
+            todo += _train_steps(task, pol, {m: f}, budget, seeds, [*TRAINED.get(m, []), *common])
         plan.steps += todo
         if not todo:
             plan.add(f"{task}: train every method", [], [pol], True)
-        for m in [*RETIMED, *TRAINED]:
+        for m in METHODS:
             e = d / "eval" / m
             trained = [_trained_steps(pol / m / f"seed{s}") for s in seeds]
             argv = [*EXE, "eval", str(pol / m), "--task", task, "--trials", str(trials)]
@@ -257,16 +295,18 @@ def build_plan(
                 ready=all(got is not None and got >= budget for got in trained),
                 needs=[pol / m],
                 slots=workers,
+                skip="" if methods is None or m in methods else "not in --methods",
             )
-    evals = [out / t / "eval" / m for t in tasks for m in [*RETIMED, *TRAINED]]
+    evals = [s for s in plan.evals() if s.done or not s.skip]
     plan.add(
         "report",
-        [*EXE, "report", *map(str, evals), "-o", str(out)],
+        [*EXE, "report", *(str(s.outputs[0]) for s in evals), "-o", str(out)],
         [out / "table1.md", out / "table2.md", out / "failures.png", out / "tempo.png"],
         False,
-        ready=all(s.done for s in plan.evals()),
-        needs=evals,
+        ready=all(s.done for s in evals),
+        needs=[s.outputs[0] for s in evals],
     )
+    plan.skip_unneeded([plan.steps[-1]], "not needed by the evaluations left")
     return plan
 
 
@@ -337,7 +377,7 @@ def run_plan(build, jobs: int, logs: Path, t0: float) -> int:
                 if failed:
                     print(f"paper: stopped after a failure: {'; '.join(failed)}", file=sys.stderr)
                     return 1
-                waiting = [x.name for x in plan.steps if not x.done]
+                waiting = [x.name for x in plan.steps if x.left]
                 if not waiting:
                     return 0
                 print(f"paper: nothing can run; waiting: {waiting[0]}", file=sys.stderr)
@@ -422,6 +462,15 @@ def main(argv: list[str] | None = None) -> int:
         help="CPU cores to keep busy: steps run side by side up to this many "
         "(a training takes one, an evaluation its workers)",
     )
+    ap.add_argument(
+        "--methods",
+        nargs="+",
+        choices=METHODS,
+        metavar="METHOD",
+        help="evaluate only these methods, trained in this order (default: all; one of: "
+        + ", ".join(METHODS)
+        + "); the report covers them and every method already evaluated",
+    )
     ap.add_argument("--dry-run", action="store_true", help="print the plan and stop")
     a = ap.parse_args(argv)
     for opt in ("steps", "trials", "workers", "jobs"):
@@ -441,16 +490,30 @@ def main(argv: list[str] | None = None) -> int:
             trials=a.trials,
             workers=a.workers,
             threads=threads,
+            methods=a.methods,
         )
 
     plan = build()
-    left = [s for s in plan.steps if not s.done]
-    done = len(plan.steps) - len(left)
-    print(f"paper: {done}/{len(plan.steps)} steps done, {len(left)} left", flush=True)
+    done = sum(s.done for s in plan.steps)
+    skipped = sum(bool(s.skip) for s in plan.steps)
+    left = len(plan.steps) - done - skipped
+    print(
+        f"paper: {done}/{len(plan.steps)} steps done, "
+        + (f"{skipped} not needed, " if skipped else "")
+        + f"{left} left",
+        flush=True,
+    )
     if a.dry_run:
         for s in plan.steps:
-            wait = "" if s.done or s.ready else "  (waits for its inputs)"
-            print(f"  [{'x' if s.done else ' '}] {s.name}{wait}")
+            mark = "x" if s.done else "-" if s.skip else " "
+            why = (
+                f"  ({s.skip})"
+                if s.skip
+                else ""
+                if s.done or s.ready
+                else "  (waits for its inputs)"
+            )
+            print(f"  [{mark}] {s.name}{why}")
         return 0
     lock = a.out / ".paper.pid"
     try:

@@ -438,3 +438,71 @@ def test_paper_driver_passes_sigterm_on_and_starts_nothing_more(tmp_path, capsys
     err = capsys.readouterr().err
     assert "paper: stopped  long (exit 5)" in err and "run it again to continue" in err
     assert signal.getsignal(signal.SIGTERM) == before  # the previous handler is back
+
+
+def test_paper_plan_needs_nothing_behind_a_finished_evaluation(tmp_path):
+    """A folder holding only finished eval.json files (a fresh clone of the results)
+    resumes without retraining: what an evaluated method reads is not made again, and
+    what other methods read still is."""
+    import json
+
+    from egospeedup.paper import build_plan
+
+    kw = dict(data=tmp_path / "data", steps={"block": 10}, seeds=[0, 1], trials=5, workers=1)
+    evaluated = ("egospeedup", "demospeedup", "speedaug")
+    for m in evaluated:
+        e = tmp_path / "p" / "block" / "eval" / m
+        e.mkdir(parents=True)
+        (e / "eval.json").write_text(json.dumps({"runs": [{"label": m, "trials": 10}]}))
+    plan = build_plan(tmp_path / "p", ["block"], **kw)
+    trains = {f"block: train {m} (seed {k})" for m in evaluated for k in (0, 1)}
+    assert {s.name for s in plan.steps if s.skip} == trains | {
+        "block: tempo",  # only egospeedup reads it
+        "block: retime egospeedup",
+        "block: DemoSpeedup proxy (H=32)",
+        "block: DemoSpeedup labels",
+        "block: retime demospeedup",
+    }
+    assert not any(s.skip and s.done for s in plan.steps)
+    left = {s.name for s in plan.steps if s.left}
+    assert "block: tempo_global" in left and "block: train autospeed (seed 1)" in left
+    assert {s.name for s in plan.evals() if s.done} == {f"block: eval {m}" for m in evaluated}
+    assert next(s.name for s in plan.runnable()) == "block: tempo_global"
+
+
+def test_paper_methods_option_trains_and_evaluates_only_those_in_order(tmp_path, capsys):
+    import json
+    from pathlib import Path
+
+    from egospeedup.paper import build_plan, main
+
+    kw = dict(data=tmp_path / "data", steps={"block": 10}, seeds=[0, 1], trials=5, workers=1)
+    e = tmp_path / "p" / "block" / "eval" / "global2x"
+    e.mkdir(parents=True)
+    (e / "eval.json").write_text(json.dumps({"runs": [{"label": "global2x", "trials": 10}]}))
+    plan = build_plan(tmp_path / "p", ["block"], methods=["speedaug", "nominal"], **kw)
+    left = [s.name for s in plan.steps if s.left]
+    assert left == [
+        "block: retime nominal",
+        *(f"block: train {m} (seed {k})" for m in ("speedaug", "nominal") for k in (0, 1)),
+        "block: eval nominal",
+        "block: eval speedaug",
+        "report",
+    ]
+    report = plan.steps[-1].argv  # the methods asked for and every one evaluated before
+    assert [Path(a).name for a in report[report.index("report") + 1 : -2]] == [
+        "nominal",
+        "global2x",
+        "speedaug",
+    ]
+    skipped = {s.name: s.skip for s in plan.steps if s.skip}
+    assert skipped["block: eval global4x"] == "not in --methods"
+    assert skipped["block: train global4x (seed 0)"].startswith("not needed")
+    args = ["--out", str(tmp_path / "p"), "--task", "block", "--methods", "nominal", "--dry-run"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("paper: 0/50 steps done, 45 not needed, 5 left")  # 50 trials asked
+    assert "  [-] block: eval speedaug  (not in --methods)" in out
+    with pytest.raises(SystemExit):
+        main(["--methods", "fast"])
+    assert "invalid choice: 'fast'" in capsys.readouterr().err
