@@ -113,10 +113,12 @@ clean:
 
 PAPER ?= runs/paper
 PAPER_STEPS ?=
+PAPER_ARGS ?=
 
 # The paper's Table I and II on both tasks: every method x 2 training seeds, 50 held-out
 # configurations each, at each task's budget (TASK_STEPS; PAPER_STEPS=N for one budget).
 # Resumable: run it again and it skips every finished step. JOBS steps (one core each;
 # an evaluation takes its workers) run side by side, each logging to $(PAPER)/logs/.
+# PAPER_ARGS passes more options, e.g. PAPER_ARGS="--task rope --methods nominal egospeedup".
 paper: install
-	$(PY) -m egospeedup.paper --out $(PAPER) $(if $(PAPER_STEPS),--steps $(PAPER_STEPS)) --trials $(TRIALS) --jobs $(JOBS)
+	$(PY) -m egospeedup.paper --out $(PAPER) $(if $(PAPER_STEPS),--steps $(PAPER_STEPS)) --trials $(TRIALS) --jobs $(JOBS) $(PAPER_ARGS)
