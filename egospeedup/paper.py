@@ -22,6 +22,12 @@ prints what is left. Per task, under ``OUT/<task>/``:
 - finally ``egospeedup report`` over both tasks into ``OUT/``: table1.md, table2.md,
   failures.png, tempo.png.
 
+Only what an unfinished evaluation needs is run: once a method is evaluated, the steps
+behind it (its policies, retimed file, tempo table) are skipped even where their outputs
+are missing, so a folder holding only the finished ``eval.json`` files (tracked in git,
+``OUT/<task>/eval/<method>/``) resumes by training what is not evaluated yet.
+``--methods`` evaluates a subset, trained in the order given.
+
 Steps run side by side up to ``--jobs`` CPU cores (a training takes one core, an
 evaluation its workers); a step starts once what it reads is made and nothing running
 writes it. Each step's output goes to ``OUT/logs/<step>.log``; the driver prints when
