@@ -108,7 +108,6 @@ class Step:
     def overlaps(self, other: Step) -> bool:
         """Whether one of the two steps writes what the other reads or writes: they must
         not run at the same time (two readers of one file may)."""
-
         return any(
             _near(a, b) for a in self.outputs for b in [*other.outputs, *other.needs]
         ) or any(_near(a, b) for a in self.needs for b in other.outputs)
@@ -134,8 +133,8 @@ class Plan:
         return [s for s in self.steps if s.argv[len(EXE) : len(EXE) + 1] == ["eval"]]
 
     def runnable(self, running: list[Step] = ()) -> list[Step]:
-        """The steps that may start now, in the order to start them: not done, inputs
-        made, nothing in common with a ``running`` step. Evaluations whose policies are
+        """The steps that may start now, in the order to start them: left (not done, not
+        skipped), inputs made, nothing in common with a ``running`` step. Evaluations whose policies are
         all trained come first, before any further training (so each sitting ends with
         every result it can have), then the plan's order."""
         ok = [
