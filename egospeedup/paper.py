@@ -134,9 +134,9 @@ class Plan:
 
     def runnable(self, running: list[Step] = ()) -> list[Step]:
         """The steps that may start now, in the order to start them: left (not done, not
-        skipped), inputs made, nothing in common with a ``running`` step. Evaluations whose policies are
-        all trained come first, before any further training (so each sitting ends with
-        every result it can have), then the plan's order."""
+        skipped), inputs made, nothing in common with a ``running`` step. Evaluations
+        whose policies are all trained come first, before any further training (so each
+        sitting ends with every result it can have), then the plan's order."""
         ok = [
             s for s in self.steps if s.left and s.ready and not any(s.overlaps(r) for r in running)
         ]
@@ -228,13 +228,14 @@ def build_plan(
     """Every step of the comparison, each marked done where its outputs are complete and
     ready where its inputs are; ``steps`` is the training budget per task, ``threads``
     the torch threads of each training process. ``methods``: evaluate only these (of
-    :data:`METHODS`; default all); the report then covers them and every method already
-    evaluated. A step that no evaluation left needs is skipped (``Step.skip``): once a
+    :data:`METHODS`; default all), trained in that order; the report then covers them
+    and every method already evaluated. A step that no evaluation left needs is skipped (``Step.skip``): once a
     method is evaluated its policies, retimed file and tempo table are not needed, so a
     folder that holds only finished ``eval.json`` files resumes without retraining."""
 
     plan = Plan()
-    order = [*(methods or []), *(m for m in METHODS if m not in (methods or []))]
+    asked = list(dict.fromkeys(methods or []))  # a name given twice trains once
+    order = [*asked, *(m for m in METHODS if m not in asked)]
     for task in tasks:
         d, budget = out / task, steps[task]
         robot, human = data / task / "robot.h5", data / task / "human.csv"
