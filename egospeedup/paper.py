@@ -293,15 +293,17 @@ def build_plan(
             e = d / "eval" / m
             trained = [_trained_steps(pol / m / f"seed{s}") for s in seeds]
             argv = [*EXE, "eval", str(pol / m), "--task", task, "--trials", str(trials)]
+            done = _evaluated(e, m, trials * len(seeds))
             plan.add(
                 f"{task}: eval {m}",
                 [*argv, "--workers", str(workers), "-o", str(e)],
                 [e],
-                _evaluated(e, m, trials * len(seeds)),
+                done,
                 ready=all(got is not None and got >= budget for got in trained),
                 needs=[pol / m],
                 slots=workers,
-                skip="" if methods is None or m in methods else "not in --methods",
+                # a finished evaluation is done, not skipped, whatever --methods says
+                skip="" if done or methods is None or m in methods else "not in --methods",
             )
     evals = [s for s in plan.evals() if s.done or not s.skip]
     plan.add(
@@ -501,8 +503,8 @@ def main(argv: list[str] | None = None) -> int:
 
     plan = build()
     done = sum(s.done for s in plan.steps)
-    skipped = sum(bool(s.skip) for s in plan.steps)
-    left = len(plan.steps) - done - skipped
+    left = sum(s.left for s in plan.steps)
+    skipped = len(plan.steps) - done - left
     print(
         f"paper: {done}/{len(plan.steps)} steps done, "
         + (f"{skipped} not needed, " if skipped else "")

@@ -503,6 +503,11 @@ def test_paper_methods_option_trains_and_evaluates_only_those_in_order(tmp_path,
     out = capsys.readouterr().out
     assert out.startswith("paper: 0/50 steps done, 45 not needed, 5 left")  # 50 trials asked
     assert "  [-] block: eval speedaug  (not in --methods)" in out
+    # at 5 trials global2x's evaluation is finished: done, not also counted as skipped
+    assert main([*args, "--trials", "5"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("paper: 1/50 steps done, 44 not needed, 5 left")
+    assert "  [x] block: eval global2x\n" in out
     with pytest.raises(SystemExit):
         main(["--methods", "fast"])
     assert "invalid choice: 'fast'" in capsys.readouterr().err
