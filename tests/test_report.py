@@ -275,21 +275,27 @@ def test_paper_runs_an_evaluation_as_soon_as_its_policies_are_trained(tmp_path):
     assert plan.next_step().name == "report"
 
 
-def _timed_step(tmp_path, name, out, *, needs=(), code=0, sleep=0.4):
-    """A step that logs its start and end to tmp_path/times, sleeps, writes ``out``, exits
-    with ``code``."""
+def _timed_step(tmp_path, name, out, *, needs=(), code=0, sleep=0.4, wait_for=None):
+    """A step that logs its start and end to tmp_path/times (and touches
+    tmp_path/NAME.started, tmp_path/NAME.ended), waits for the file ``wait_for`` to exist
+    (up to 60 s) if given, sleeps, writes ``out``, exits with ``code``. Waiting on another
+    step's marker orders the steps by what they did, not by how fast a loaded CI machine
+    starts a process."""
     import sys
 
     from egospeedup.paper import Step
 
     script = (
-        "import pathlib, sys, time; t = pathlib.Path(sys.argv[1]); "
+        "import pathlib, sys, time; t = pathlib.Path(sys.argv[1]); d = t.parent; "
         "f = t.open('a'); f.write(f'start {sys.argv[2]} {time.time()}\\n'); f.flush(); "
+        "(d / f'{sys.argv[2]}.started').touch(); w = sys.argv[4]; t0 = time.time()\n"
+        "while w and not pathlib.Path(w).exists() and time.time() - t0 < 60: time.sleep(0.02)\n"
         f"time.sleep({sleep}); pathlib.Path(sys.argv[3]).write_text('x'); "
         "f.write(f'end {sys.argv[2]} {time.time()}\\n'); f.close(); "
-        f"sys.exit({code})"
+        f"(d / f'{{sys.argv[2]}}.ended').touch(); sys.exit({code})"
     )
-    argv = [sys.executable, "-c", script, str(tmp_path / "times"), name, str(out)]
+    wait = str(wait_for) if wait_for else ""
+    argv = [sys.executable, "-c", script, str(tmp_path / "times"), name, str(out), wait]
     return Step(name, argv, [out], out.is_file(), all(n.is_file() for n in needs), list(needs))
 
 
@@ -310,7 +316,8 @@ def test_paper_driver_runs_steps_side_by_side_up_to_jobs(tmp_path, capsys):
         return Plan(
             [
                 _timed_step(tmp_path, "a", f["a"]),
-                _timed_step(tmp_path, "b", f["b"], sleep=1.0),
+                # b ends only once c has started: c must take the slot a frees, beside b
+                _timed_step(tmp_path, "b", f["b"], sleep=0.1, wait_for=tmp_path / "c.started"),
                 _timed_step(tmp_path, "c", f["c"]),
                 _timed_step(tmp_path, "d", f["d"], needs=[f["a"]]),  # waits for a's file
             ]
@@ -340,7 +347,8 @@ def test_paper_driver_stops_starting_steps_after_a_failure(tmp_path, capsys):
         return Plan(
             [
                 _timed_step(tmp_path, "x", f["x"], code=3, sleep=0.1),
-                _timed_step(tmp_path, "y", f["y"], sleep=0.6),
+                # y outlasts x's failure (x's end marker, then 0.5 s for x to exit)
+                _timed_step(tmp_path, "y", f["y"], sleep=0.5, wait_for=tmp_path / "x.ended"),
                 _timed_step(tmp_path, "z", f["z"]),
             ]
         )
