@@ -305,7 +305,7 @@ def build_plan(
                 # a finished evaluation is done, not skipped, whatever --methods says
                 skip="" if done or methods is None or m in methods else "not in --methods",
             )
-    evals = [s for s in plan.evals() if s.done or not s.skip]
+    evals = [s for s in plan.evals() if not s.skip]  # asked, or finished (never skipped)
     plan.add(
         "report",
         [*EXE, "report", *(str(s.outputs[0]) for s in evals), "-o", str(out)],
