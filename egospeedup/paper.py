@@ -26,7 +26,8 @@ Only what an unfinished evaluation needs is run: once a method is evaluated, the
 behind it (its policies, retimed file, tempo table) are skipped even where their outputs
 are missing, so a folder holding only the finished ``eval.json`` files (tracked in git,
 ``OUT/<task>/eval/<method>/``) resumes by training what is not evaluated yet.
-``--methods`` evaluates a subset, trained in the order given.
+``--methods`` evaluates a subset, trained in the order given; ``TASK:METHOD`` names a
+method on one task only (``--methods block:ego_median rope:speedaug``).
 
 Steps run side by side up to ``--jobs`` CPU cores (a training takes one core, an
 evaluation its workers); a step starts once what it reads is made and nothing running
@@ -228,15 +229,16 @@ def build_plan(
     """Every step of the comparison, each marked done where its outputs are complete and
     ready where its inputs are; ``steps`` is the training budget per task, ``threads``
     the torch threads of each training process. ``methods``: evaluate only these (of
-    :data:`METHODS`; default all), trained in that order; the report then covers them
-    and every method already evaluated. A step that no evaluation left needs is skipped (``Step.skip``): once a
+    :data:`METHODS`; default all), trained in that order, each on every task, or on one
+    task as ``TASK:METHOD``; the report then covers them and every method already
+    evaluated. A step that no evaluation left needs is skipped (``Step.skip``): once a
     method is evaluated its policies, retimed file and tempo table are not needed, so a
     folder that holds only finished ``eval.json`` files resumes without retraining."""
 
     plan = Plan()
-    asked = list(dict.fromkeys(methods or []))  # a name given twice trains once
-    order = [*asked, *(m for m in METHODS if m not in asked)]
     for task in tasks:
+        asked = _asked(methods, task)
+        order = [*asked, *(m for m in METHODS if m not in asked)]
         d, budget = out / task, steps[task]
         robot, human = data / task / "robot.h5", data / task / "human.csv"
         for name, opts in TEMPOS.items():
@@ -303,7 +305,7 @@ def build_plan(
                 needs=[pol / m],
                 slots=workers,
                 # a finished evaluation is done, not skipped, whatever --methods says
-                skip="" if done or methods is None or m in methods else "not in --methods",
+                skip="" if done or methods is None or m in asked else "not in --methods",
             )
     evals = [s for s in plan.evals() if not s.skip]  # asked, or finished (never skipped)
     plan.add(
@@ -437,6 +439,24 @@ def run_plan(build, jobs: int, logs: Path, t0: float) -> int:
         signal.signal(signal.SIGTERM, previous)
 
 
+def _asked(methods: list[str] | None, task: str) -> list[str]:
+    """The methods of ``methods`` (``METHOD`` or ``TASK:METHOD``) that apply to ``task``,
+    in order, each once."""
+    out = [m.rpartition(":")[2] for m in methods or [] if m.partition(":")[0] in (m, task)]
+    return list(dict.fromkeys(out))  # a name given twice trains once
+
+
+def _method_arg(text: str) -> str:
+    """argparse type of ``--methods``: ``METHOD`` or ``TASK:METHOD``."""
+    task, _, m = text.rpartition(":")
+    if m not in METHODS or (task and task not in TASK_NAMES):
+        raise argparse.ArgumentTypeError(
+            f"invalid choice: {text!r} (choose METHOD or TASK:METHOD; tasks: "
+            f"{', '.join(TASK_NAMES)}; methods: {', '.join(METHODS)})"
+        )
+    return text
+
+
 def _took(seconds: float) -> str:
     m, s = divmod(int(seconds), 60)
     h, m = divmod(m, 60)
@@ -473,11 +493,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--methods",
         nargs="+",
-        choices=METHODS,
+        type=_method_arg,
         metavar="METHOD",
         help="evaluate only these methods, trained in this order (default: all; one of: "
         + ", ".join(METHODS)
-        + "); the report covers them and every method already evaluated",
+        + "; TASK:METHOD for one task only, e.g. rope:speedaug); the report covers them "
+        "and every method already evaluated",
     )
     ap.add_argument("--dry-run", action="store_true", help="print the plan and stop")
     a = ap.parse_args(argv)

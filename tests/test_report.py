@@ -519,3 +519,17 @@ def test_paper_methods_option_trains_and_evaluates_only_those_in_order(tmp_path,
     with pytest.raises(SystemExit):
         main(["--methods", "fast"])
     assert "invalid choice: 'fast'" in capsys.readouterr().err
+    # TASK:METHOD asks for a method on that task only; a bare name on every task
+    kw["steps"] = {"block": 10, "rope": 10}
+    plan = build_plan(tmp_path / "p", ["block", "rope"], methods=["rope:speedaug", "nominal"], **kw)
+    left = [s.name for s in plan.steps if s.left and s.name.split(": ")[-1].startswith("eval")]
+    assert left == ["block: eval nominal", "rope: eval nominal", "rope: eval speedaug"]
+    trains = [s.name for s in plan.steps if s.left and "train" in s.name]
+    assert trains[:4] == [f"block: train nominal (seed {k})" for k in (0, 1)] + [
+        f"rope: train speedaug (seed {k})" for k in (0, 1)
+    ]
+    for bad in ("blok:nominal", "rope:fast", "rope:"):
+        with pytest.raises(SystemExit):
+            main(["--methods", bad])
+        err = capsys.readouterr().err
+        assert f"invalid choice: '{bad}'" in err and "TASK:METHOD" in err
