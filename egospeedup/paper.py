@@ -442,7 +442,8 @@ def run_plan(build, jobs: int, logs: Path, t0: float) -> int:
 def _asked(methods: list[str] | None, task: str) -> list[str]:
     """The methods of ``methods`` (``METHOD`` or ``TASK:METHOD``) that apply to ``task``,
     in order, each once."""
-    out = [m.rpartition(":")[2] for m in methods or [] if m.partition(":")[0] in (m, task)]
+    named = (m.rpartition(":") for m in methods or [])
+    out = [m for t, _, m in named if t in ("", task)]
     return list(dict.fromkeys(out))  # a name given twice trains once
 
 
@@ -507,6 +508,10 @@ def main(argv: list[str] | None = None) -> int:
         if v is not None and v < 1:
             ap.error(f"--{opt} must be at least 1, got {v}")
     tasks = a.task or list(TASK_NAMES)
+    for m in a.methods or []:
+        t = m.rpartition(":")[0]
+        if t and t not in tasks:
+            ap.error(f"--methods {m} names task {t}, which --task leaves out ({', '.join(tasks)})")
     threads = max(1, (os.cpu_count() or 1) // a.jobs)
 
     def build() -> Plan:

@@ -533,3 +533,6 @@ def test_paper_methods_option_trains_and_evaluates_only_those_in_order(tmp_path,
             main(["--methods", bad])
         err = capsys.readouterr().err
         assert f"invalid choice: '{bad}'" in err and "TASK:METHOD" in err
+    with pytest.raises(SystemExit):  # a task that --task leaves out would do nothing
+        main(["--task", "block", "--methods", "rope:speedaug", "--dry-run"])
+    assert "names task rope, which --task leaves out (block)" in capsys.readouterr().err
