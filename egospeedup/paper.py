@@ -439,17 +439,22 @@ def run_plan(build, jobs: int, logs: Path, t0: float) -> int:
         signal.signal(signal.SIGTERM, previous)
 
 
+def _split(text: str) -> tuple[str, str]:
+    """``TASK:METHOD`` as ``(TASK, METHOD)``; a bare ``METHOD`` as ``("", METHOD)``."""
+    task, _, method = text.rpartition(":")
+    return task, method
+
+
 def _asked(methods: list[str] | None, task: str) -> list[str]:
     """The methods of ``methods`` (``METHOD`` or ``TASK:METHOD``) that apply to ``task``,
     in order, each once."""
-    named = (m.rpartition(":") for m in methods or [])
-    out = [m for t, _, m in named if t in ("", task)]
+    out = [m for t, m in map(_split, methods or []) if t in ("", task)]
     return list(dict.fromkeys(out))  # a name given twice trains once
 
 
 def _method_arg(text: str) -> str:
     """argparse type of ``--methods``: ``METHOD`` or ``TASK:METHOD``."""
-    task, _, m = text.rpartition(":")
+    task, m = _split(text)
     if m not in METHODS or (task and task not in TASK_NAMES):
         raise argparse.ArgumentTypeError(
             f"invalid choice: {text!r} (choose METHOD or TASK:METHOD; tasks: "
@@ -495,7 +500,7 @@ def main(argv: list[str] | None = None) -> int:
         "--methods",
         nargs="+",
         type=_method_arg,
-        metavar="METHOD",
+        metavar="[TASK:]METHOD",
         help="evaluate only these methods, trained in this order (default: all; one of: "
         + ", ".join(METHODS)
         + "; TASK:METHOD for one task only, e.g. rope:speedaug); the report covers them "
@@ -509,7 +514,7 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"--{opt} must be at least 1, got {v}")
     tasks = a.task or list(TASK_NAMES)
     for m in a.methods or []:
-        t = m.rpartition(":")[0]
+        t = _split(m)[0]
         if t and t not in tasks:
             ap.error(f"--methods {m} names task {t}, which --task leaves out ({', '.join(tasks)})")
     threads = max(1, (os.cpu_count() or 1) // a.jobs)
