@@ -989,19 +989,31 @@ def report(
     ours: Annotated[
         str, typer.Option(help="Label of the method the significance marks test.")
     ] = "egospeedup",
+    tempo_data: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--tempo-data",
+            help="[TASK:]LABEL=FILE.h5 (a retimed file or an AutoSpeed ratio_tempo.h5) or "
+            "[TASK:]LABEL=LO:HI (a SpeedAug range): the tempo figure's source for that method, "
+            "in place of the one its runs' config.json names. Repeatable.",
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Build the paper's tables and figures from finished evaluations, re-running nothing.
 
     Writes table1.md (Table I: success, mean/median successful time and speedup per task,
     pooled Total), table2.md (Table II: the EgoSpeedUp ablations as differences),
     failures.png (failures by phase per method) and tempo.png (each method's tempo over
-    normalised demonstration progress, from the data its runs were trained on).
+    normalised demonstration progress, from the data its runs were trained on, found
+    through each run's config.json; --tempo-data names it for runs that are not at hand,
+    e.g. trained on another machine).
 
     Example: egospeedup report runs/paper/block/eval runs/paper/rope/eval -o runs/paper
     """
     from egospeedup.eval.report import write_report
 
-    for p in write_report(evals, output, nominal=nominal, ours=ours):
+    for p in write_report(evals, output, nominal=nominal, ours=ours, tempo_data=tempo_data or []):
         typer.echo(f"wrote {p}")
     table = (output / "table1.md").read_text(encoding="utf-8")
     typer.echo(table)

@@ -110,6 +110,96 @@ def test_report_command_merges_per_method_evals(tmp_path, cli):
     assert rc == 2 and "on the same trials" in err and "once per task and trial" in err
 
 
+def _tempo_file(path, tempos):
+    """A retimed-file stand-in: /data/demo_<i>/tempo for each per-step tempo list."""
+    import h5py
+    import numpy as np
+
+    with h5py.File(path, "w") as f:
+        for i, v in enumerate(tempos):
+            f.create_dataset(f"data/demo_{i}/tempo", data=np.asarray(v, float))
+    return path
+
+
+def test_report_tempo_figure_sources_and_tempo_data(tmp_path, cli, monkeypatch):
+    import egospeedup.eval.report as R
+
+    a = _eval(tmp_path / "a", "block", {"nominal": [(True, 10.0)] * 4})
+    b = _eval(
+        tmp_path / "b",
+        "block",
+        {
+            "egospeedup": [(True, 5.0)] * 4,
+            "speedaug": [(True, 6.0)] * 4,
+            "global2x": [(True, 5.0)] * 4,
+        },
+    )
+    # speedaug's run is at hand (its config.json names its range); the others are not
+    run = tmp_path / "runs" / "speedaug" / "seed0"
+    run.mkdir(parents=True)
+    (run / "config.json").write_text(json.dumps({"train": {"speed_aug": [1.0, 3.0]}}))
+    d = json.loads((b / "eval.json").read_text())
+    d["provenance"]["inputs"] = {
+        "speedaug": {"runs": [{"run_dir": str(run)}]},
+        "egospeedup": {"runs": [{"run_dir": str(tmp_path / "gone" / "seed0")}]},
+    }
+    (b / "eval.json").write_text(json.dumps(d))
+    ego = _tempo_file(tmp_path / "ego.h5", [[3, 3, 1], [2, 2, 2, 1]])
+    drawn = {}
+
+    def fake_plot(path, sources, bins=50, thin=()):
+        drawn.update(sources)
+        path.write_bytes(b"png")
+        return path
+
+    monkeypatch.setattr(R, "plot_tempo_progress", fake_plot)
+    rc, _, err = cli("report", a, b, "-o", tmp_path / "o0")
+    assert rc == 0, err
+    assert drawn == {"block": {"SpeedAug-prior": (1.0, 3.0)}}  # egospeedup's run is gone
+    drawn.clear()
+    # named on the command line (TASK may be left out: one task), in the tables' order
+    rc, _, err = cli(
+        "report", a, b, "-o", tmp_path / "o1", "--tempo-data", f"egospeedup={ego}",
+        "--tempo-data", "block:global2x=2:2.5", "--tempo-data", "speedaug=1:4",
+    )  # fmt: skip
+    assert rc == 0, err
+    assert list(drawn["block"].items()) == [
+        ("Global 2x", (2.0, 2.5)),
+        ("SpeedAug-prior", (1.0, 4.0)),  # the command line takes precedence
+        ("EgoSpeedUp", ego),
+    ]
+    # bad entries: one line naming what was valid, nothing written
+    notempo = tmp_path / "plain.h5"
+    import h5py
+
+    with h5py.File(notempo, "w") as f:
+        f.create_dataset("data/demo_0/actions", data=[[0.0]])
+    for spec, code, msg in [
+        ("egospeedup", 2, "expected [TASK:]LABEL=FILE.h5 or [TASK:]LABEL=LO:HI"),
+        ("rope:egospeedup=x.h5", 2, "no evaluation of task 'rope'; expected one of block"),
+        ("block:autospeed=x.h5", 2, "expected one of nominal, egospeedup, speedaug, global2x"),
+        (f"egospeedup={tmp_path / 'missing.h5'}", 1, "no such file"),
+        (f"egospeedup={notempo}", 1, "no /data/<demo>/tempo"),
+        ("speedaug=3:1", 2, "expected 0 < LO < HI"),
+    ]:
+        out = tmp_path / "bad"
+        rc, _, err = cli("report", a, b, "-o", out, "--tempo-data", spec)
+        assert rc == code and msg in err and len(err.strip().splitlines()) == 1, (spec, err)
+        assert not out.exists(), spec
+    # several tasks: TASK is required
+    r = _eval(tmp_path / "r", "rope", {"egospeedup": [(True, 5.0)] * 4})
+    rc, _, err = cli("report", a, b, r, "-o", tmp_path / "bad", "--tempo-data", f"egospeedup={ego}")
+    assert rc == 2 and "cover 2 tasks (block, rope); name one as TASK:egospeedup=" in err
+
+
+def test_tempo_figure_draws_a_retimed_file(tmp_path):
+    from egospeedup.eval.report import plot_tempo_progress
+
+    f = _tempo_file(tmp_path / "t.h5", [[2.0] * 10, [4.0] * 20])
+    out = plot_tempo_progress(tmp_path / "tempo.png", {"block": {"x": f, "aug": (1.0, 3.0)}})
+    assert out.stat().st_size > 1000
+
+
 def test_report_pools_one_method_over_sampling_seeds(tmp_path, cli):
     # seed 0: nominal 4/4 at 10 s, egospeedup 2/4 at 5 s; seed 1 (the same runs, other
     # trials): nominal 4/4 at 12 s, egospeedup 4/4 at 7 s -> pooled 8/8 (11 s), 6/8 (6.33 s)

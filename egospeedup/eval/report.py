@@ -474,12 +474,17 @@ def plot_failures_by_method(
 
 
 def plot_tempo_progress(
-    path: str | Path, files: dict[str, dict[str, Path]], bins: int = 50
+    path: str | Path,
+    files: dict[str, dict[str, Path]],
+    bins: int = 50,
+    thin: Collection[str] = (),
 ) -> Path:
     """Each method's tempo over normalised demonstration progress, one panel per task (the
     paper's tempo comparison): the per-step ``tempo`` of its retimed file, averaged over
     episodes on ``bins`` progress bins. ``files``: task -> {method: retimed file}; a method
-    whose entry is a ``(lo, hi)`` tuple (SpeedAug's per-sample draw) is drawn as a band."""
+    whose entry is a ``(lo, hi)`` tuple (SpeedAug's per-sample draw) is drawn as a band.
+    A method has one colour in every panel; those in ``thin`` (the ablations) are drawn
+    dashed and thinner."""
     import h5py
     import matplotlib
 
@@ -491,6 +496,9 @@ def plot_tempo_progress(
 
     fig, axes = plt.subplots(1, len(files), figsize=(7.0 * len(files), 3.8), squeeze=False)
     centers = (np.arange(bins) + 0.5) / bins
+    every = list(dict.fromkeys(m for methods in files.values() for m in methods))
+    cmap = plt.get_cmap("tab10" if len(every) <= 10 else "tab20")
+    colour = {m: cmap(i % cmap.N) for i, m in enumerate(every)}
     for ax, (task, methods) in zip(axes[0], files.items()):
         for m, src in methods.items():
             if isinstance(src, tuple):
@@ -510,7 +518,8 @@ def plot_tempo_progress(
                     np.add.at(acc, b, v)
                     np.add.at(cnt, b, 1)
             if cnt.any():
-                ax.plot(centers, acc / np.maximum(cnt, 1), lw=1.6, label=m)
+                style = dict(lw=1.1, ls="--") if m in thin else dict(lw=1.8)
+                ax.plot(centers, acc / np.maximum(cnt, 1), color=colour[m], label=m, **style)
         ax.axhline(1.0, color="black", lw=0.7, ls="--")
         ax.set_xlabel("normalised demonstration progress")
         ax.set_ylabel("tempo v (mean over episodes)")
@@ -581,6 +590,78 @@ def tempo_sources(e: Evaluation) -> dict[str, Path | tuple[float, float]]:
     return out
 
 
+def parse_tempo_data(
+    specs: Sequence[str], evals: Sequence[Evaluation]
+) -> dict[str, dict[str, Path | tuple[float, float]]]:
+    """``report --tempo-data`` entries, ``[TASK:]LABEL=SOURCE``, checked against the
+    evaluations: task -> {label: source}. SOURCE is a file with ``/data/<demo>/tempo``
+    (a retimed file, or an AutoSpeed run's ``ratio_tempo.h5``) or a SpeedAug range
+    ``LO:HI``. They name the tempo of methods whose runs' config.json is not at hand (runs
+    trained on another machine) and take precedence over :func:`tempo_sources`; TASK may
+    be left out when the evaluations cover one task.
+
+    Raises:
+        UsageError: a malformed entry, an unknown task or label (naming the valid ones).
+        InputError: a file that is missing or holds no per-step tempo.
+    """
+    import re
+
+    import h5py
+
+    by = _by_task(list(evals))
+    out: dict[str, dict[str, Path | tuple[float, float]]] = {}
+    for spec in specs:
+        key, sep, value = spec.partition("=")
+        task, _, label = key.rpartition(":")
+        if not sep or not label or not value:
+            raise UsageError(
+                f"--tempo-data {spec!r}: expected [TASK:]LABEL=FILE.h5 or [TASK:]LABEL=LO:HI, "
+                "e.g. rope:egospeedup=runs/paper/rope/egospeedup.h5"
+            )
+        if not task:
+            if len(by) != 1:
+                raise UsageError(
+                    f"--tempo-data {spec!r}: the evaluations cover {len(by)} tasks "
+                    f"({', '.join(by)}); name one as TASK:{label}=..."
+                )
+            task = next(iter(by))
+        if task not in by:
+            raise UsageError(
+                f"--tempo-data {spec!r}: no evaluation of task {task!r}; "
+                f"expected one of {', '.join(by)}"
+            )
+        if label not in by[task].labels:
+            raise UsageError(
+                f"--tempo-data {spec!r}: {task} has no method {label!r}; "
+                f"expected one of {', '.join(by[task].labels)}"
+            )
+        if re.fullmatch(r"[0-9.]+:[0-9.]+", value):
+            from egospeedup.policy.config import parse_tempo_range
+
+            lo, hi = parse_tempo_range(value, f"--tempo-data {key}=")
+            out.setdefault(task, {})[label] = (lo, hi)
+            continue
+        path = Path(value)
+        try:
+            with h5py.File(path, "r") as f:
+                data = f.get("data")
+                ok = isinstance(data, h5py.Group) and any(
+                    isinstance(g, h5py.Group) and "tempo" in g for g in data.values()
+                )
+        except OSError as exc:
+            reason = "no such file" if not path.exists() else f"not an HDF5 file ({exc})"
+            raise InputError(path, "", f"{reason}; expected a retimed file for {spec!r}") from None
+        if not ok:
+            raise InputError(
+                path,
+                "",
+                f"no /data/<demo>/tempo (given as {task}:{label}); expected a retimed file "
+                "or an AutoSpeed run's ratio_tempo.h5",
+            )
+        out.setdefault(task, {})[label] = path
+    return out
+
+
 def write_report(
     eval_paths: Sequence[str | Path],
     out_dir: str | Path,
@@ -588,13 +669,16 @@ def write_report(
     nominal: str = "nominal",
     ours: str = "egospeedup",
     alpha: float = ALPHA,
+    tempo_data: Sequence[str] = (),
 ) -> list[Path]:
     """table1.md, table2.md, tempo.png and failures.png in ``out_dir`` from eval.json files
-    (one per task). Returns the paths written."""
+    (one per task). ``tempo_data``: :func:`parse_tempo_data` entries for the tempo figure,
+    checked before anything is written. Returns the paths written."""
     from egospeedup.atomic import atomic_output
 
     evals = [load_evaluation(p) for p in eval_paths]
     by = _by_task(evals)
+    given = parse_tempo_data(tempo_data, evals)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -616,9 +700,14 @@ def write_report(
         written.append(out / "table2.md")
     shown = {**METHOD_NAMES, **dict(ABLATIONS)}  # figures in the tables' names and order
     written.append(plot_failures_by_method(out / "failures.png", evals, shown))
-    sources: dict[str, dict] = {k: {} for k in by}
+    found: dict[str, dict] = {k: {} for k in by}
     for e in evals:
-        sources[e.task].update({shown.get(m, m): v for m, v in tempo_sources(e).items()})
+        found[e.task].update(tempo_sources(e))
+    sources = {}
+    for task, srcs in found.items():
+        srcs.update(given.get(task, {}))  # named on the command line: they take precedence
+        sources[task] = {shown.get(m, m): srcs[m] for m in in_order(list(srcs), shown)}
     if any(sources.values()):
-        written.append(plot_tempo_progress(out / "tempo.png", sources))
+        thin = [name for _, name in ABLATIONS]
+        written.append(plot_tempo_progress(out / "tempo.png", sources, thin=thin))
     return written
