@@ -49,6 +49,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from egospeedup.policy.checkpoint import RATIO_TEMPO
 from egospeedup.policy.config import TASK_STEPS
 from egospeedup.sim.constants import TASK_NAMES
 
@@ -308,9 +309,10 @@ def build_plan(
                 skip="" if done or methods is None or m in asked else "not in --methods",
             )
     evals = [s for s in plan.evals() if not s.skip]  # asked, or finished (never skipped)
+    eval_dirs = [s.outputs[0] for s in evals]
     plan.add(
         "report",
-        [*EXE, "report", *(str(s.outputs[0]) for s in evals), "-o", str(out)],
+        [*EXE, "report", *map(str, eval_dirs), "-o", str(out), *_tempo_data(eval_dirs, seeds)],
         [out / "table1.md", out / "table2.md", out / "failures.png", out / "tempo.png"],
         False,
         ready=all(s.done for s in evals),
@@ -318,6 +320,28 @@ def build_plan(
     )
     plan.skip_unneeded([plan.steps[-1]], "not needed by the evaluations left")
     return plan
+
+
+def _tempo_data(evals: list[Path], seeds: list[int]) -> list[str]:
+    """``report --tempo-data`` for the evaluations ``evals`` (``OUT/TASK/eval/METHOD``):
+    the layout's retimed file of each retimed method where it is on this machine,
+    SpeedAug-prior's range and AutoSpeed's ratio-head tempo (its first seed's run) where
+    trained, so the tempo figure draws every method whose data is here even when its
+    policies were trained (and its runs' config.json left) on another machine. Nominal
+    is left out (tempo 1: the figure's dashed line)."""
+    out = []
+    for e in evals:
+        d, m = e.parent.parent, e.name
+        src = None
+        if m in RETIMED and m != "nominal" and (d / f"{m}.h5").is_file():
+            src = str(d / f"{m}.h5")
+        elif m == "speedaug":
+            src = TRAINED[m][1]
+        elif m == "autospeed" and (d / "policies" / m / f"seed{seeds[0]}" / RATIO_TEMPO).is_file():
+            src = str(d / "policies" / m / f"seed{seeds[0]}" / RATIO_TEMPO)
+        if src is not None:
+            out += ["--tempo-data", f"{d.name}:{m}={src}"]
+    return out
 
 
 def _slug(name: str) -> str:

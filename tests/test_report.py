@@ -578,6 +578,7 @@ def test_paper_methods_option_trains_and_evaluates_only_those_in_order(tmp_path,
     e = tmp_path / "p" / "block" / "eval" / "global2x"
     e.mkdir(parents=True)
     (e / "eval.json").write_text(json.dumps({"runs": [{"label": "global2x", "trials": 10}]}))
+    (tmp_path / "p" / "block" / "global2x.h5").write_bytes(b"")  # its retimed file is here
     plan = build_plan(tmp_path / "p", ["block"], methods=["speedaug", "nominal"], **kw)
     left = [s.name for s in plan.steps if s.left]
     assert left == [
@@ -588,11 +589,20 @@ def test_paper_methods_option_trains_and_evaluates_only_those_in_order(tmp_path,
         "report",
     ]
     report = plan.steps[-1].argv  # the methods asked for and every one evaluated before
-    assert [Path(a).name for a in report[report.index("report") + 1 : -2]] == [
+    assert [Path(a).name for a in report[report.index("report") + 1 : report.index("-o")]] == [
         "nominal",
         "global2x",
         "speedaug",
     ]
+    # the tempo figure's sources that are on this machine, named for report: the retimed
+    # file of global2x (nominal's and the others' are not made yet) and SpeedAug's range
+    assert report[report.index("-o") + 2 :] == [
+        "--tempo-data",
+        f"block:global2x={tmp_path / 'p' / 'block' / 'global2x.h5'}",
+        "--tempo-data",
+        "block:speedaug=1:3",
+    ]
+    (tmp_path / "p" / "block" / "global2x.h5").unlink()
     skipped = {s.name: s.skip for s in plan.steps if s.skip}
     assert skipped["block: eval global4x"] == "not in --methods"
     assert skipped["block: train global4x (seed 0)"].startswith("not needed")
