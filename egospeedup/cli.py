@@ -993,6 +993,7 @@ def report(
         list[str] | None,
         typer.Option(
             "--tempo-data",
+            metavar="<spec>",
             help="[TASK:]LABEL=FILE.h5 (a retimed file or an AutoSpeed ratio_tempo.h5) or "
             "[TASK:]LABEL=LO:HI (a SpeedAug range): the tempo figure's source for that method, "
             "in place of the one its runs' config.json names. Repeatable.",
