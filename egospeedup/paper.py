@@ -316,7 +316,7 @@ def build_plan(
         [out / "table1.md", out / "table2.md", out / "failures.png", out / "tempo.png"],
         False,
         ready=all(s.done for s in evals),
-        needs=[s.outputs[0] for s in evals],
+        needs=eval_dirs,
     )
     plan.skip_unneeded([plan.steps[-1]], "not needed by the evaluations left")
     return plan
@@ -332,13 +332,15 @@ def _tempo_data(evals: list[Path], seeds: list[int]) -> list[str]:
     out = []
     for e in evals:
         d, m = e.parent.parent, e.name
-        src = None
-        if m in RETIMED and m != "nominal" and (d / f"{m}.h5").is_file():
-            src = str(d / f"{m}.h5")
-        elif m == "speedaug":
+        if m == "speedaug":
             src = TRAINED[m][1]
-        elif m == "autospeed" and (d / "policies" / m / f"seed{seeds[0]}" / RATIO_TEMPO).is_file():
-            src = str(d / "policies" / m / f"seed{seeds[0]}" / RATIO_TEMPO)
+        else:
+            f = (
+                d / "policies" / m / f"seed{seeds[0]}" / RATIO_TEMPO
+                if m == "autospeed"
+                else d / f"{m}.h5"
+            )
+            src = str(f) if m != "nominal" and f.is_file() else None
         if src is not None:
             out += ["--tempo-data", f"{d.name}:{m}={src}"]
     return out

@@ -638,7 +638,7 @@ def parse_tempo_data(
         if re.fullmatch(r"[0-9.]+:[0-9.]+", value):
             from egospeedup.policy.config import parse_tempo_range
 
-            lo, hi = parse_tempo_range(value, f"--tempo-data {key}=")
+            lo, hi = parse_tempo_range(value, "--tempo-data")
             out.setdefault(task, {})[label] = (lo, hi)
             continue
         path = Path(value)
