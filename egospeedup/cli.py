@@ -122,6 +122,20 @@ RobotPhases = Annotated[
 ]
 
 
+class Window(str, Enum):
+    """How a phase tempo becomes chunk indices (``retime --window``)."""
+
+    start = "start"
+    integrated = "integrated"
+
+
+class Share(str, Enum):
+    """Whose tempo a phase gets (``tempo --share``)."""
+
+    episode = "episode"
+    phase = "phase"
+
+
 @app.command(cls=_Command)
 def tempo(
     robot: RobotFile,
@@ -158,6 +172,13 @@ def tempo(
         ),
     ] = None,
     seed: Annotated[int, typer.Option(min=0, help="Seed of the reference draw.")] = 0,
+    share: Annotated[
+        Share,
+        typer.Option(
+            help="episode: each episode its own tempo per phase (paper); phase: every episode "
+            "the mean over episodes of that phase's tempo."
+        ),
+    ] = Share.episode,
     time_base: Annotated[
         TimeBase,
         typer.Option(
@@ -210,7 +231,9 @@ def tempo(
 
         figure_format(plot)
         check_output_path(plot, [*inputs, output])
-    config = TempoConfig(agg.value, scope.value, refs, seed, time_base.value, human_fps)
+    config = TempoConfig(
+        agg.value, scope.value, refs, seed, time_base.value, human_fps, share=share.value
+    )
     result = estimate_tempo(robot, human, config, robot_phases)
     write_tempo_table(output, result)
     title = (
@@ -275,6 +298,21 @@ def retime(
             metavar="",
         ),
     ] = False,
+    window: Annotated[
+        Window,
+        typer.Option(
+            help="With --tempo: start = the whole chunk at the tempo of its start step (Eq. 2 "
+            "with Eq. 7, paper); integrated = each entry at the tempo of the step it falls in."
+        ),
+    ] = Window.start,
+    ramp: Annotated[
+        float,
+        typer.Option(
+            min=0.0,
+            help="With --tempo: ramp the tempo linearly over W steps around each phase "
+            "boundary instead of jumping (0: Eq. 7's jump, paper).",
+        ),
+    ] = 0.0,
     robot_phases: RobotPhases = None,
 ) -> None:
     """Build retimed action chunks for behaviour cloning.
@@ -302,6 +340,8 @@ def retime(
         precise_factor=precise_factor,
         casual_factor=casual_factor,
         link=link,
+        window=window.value,
+        ramp=ramp,
         progress=True,
     )
     typer.echo(
@@ -522,6 +562,20 @@ class Precision(str, Enum):
     bf16 = "bf16"
 
 
+class ObsSpacing(str, Enum):
+    """Spacing of the training observation history (``TrainConfig.obs_spacing``)."""
+
+    one = "1"
+    tempo = "tempo"
+
+
+class ObsInterp(str, Enum):
+    """Placement of a fractional history position (``TrainConfig.obs_interp``)."""
+
+    round = "round"
+    linear = "linear"
+
+
 @app.command(cls=_Command)
 def train(
     data: Annotated[
@@ -591,6 +645,20 @@ def train(
     obs_steps: Annotated[
         int, typer.Option(min=1, help="Observation history length (paper: 2).")
     ] = 2,
+    obs_spacing: Annotated[
+        ObsSpacing,
+        typer.Option(
+            help="Observation history in training: 1 = consecutive recorded steps (paper); "
+            "tempo = k steps back at t - k*v, v the sample's tempo, as the retimed robot sees "
+            "it at deployment."
+        ),
+    ] = ObsSpacing.one,
+    obs_interp: Annotated[
+        ObsInterp,
+        typer.Option(
+            help="With --obs-spacing tempo: round to the nearest recorded step, or linear blend."
+        ),
+    ] = ObsInterp.round,
     lr: Annotated[
         float,
         typer.Option(min=0.0, help="Peak learning rate (paper: 1e-4, for a far larger model)."),
@@ -696,6 +764,8 @@ def train(
                 checkpoint_every=checkpoint_every,
                 threads=threads,
                 obs_steps=obs_steps,
+                obs_spacing=obs_spacing.value,
+                obs_interp=obs_interp.value,
                 joint_noise=joint_noise,
                 consistency_fraction=consistency,
                 lr=lr,
@@ -753,9 +823,15 @@ def eval_(
         int, typer.Option(min=1, help="Parallel worker processes (results do not depend on it).")
     ] = 1,
     action_steps: Annotated[
-        int,
-        typer.Option(min=1, help="Actions executed from each predicted chunk before re-planning."),
-    ] = 8,
+        int | None,
+        typer.Option(
+            min=1,
+            help="Actions executed from each predicted chunk before re-planning; with "
+            "--replay, replay the file's chunks K at a time as a policy would (without it, "
+            "step by step).  \\[default: 8]",
+            show_default=False,
+        ),
+    ] = None,
     flow_steps: Annotated[
         int | None,
         typer.Option(
@@ -832,7 +908,9 @@ def eval_(
             raise UsageError("--video renders policy trials; it does not apply to --replay")
         from egospeedup.eval.replay import replay_file, replay_table
 
-        report = replay_file(replay, task.value, output, limit=episodes, progress=True)
+        report = replay_file(
+            replay, task.value, output, limit=episodes, action_steps=action_steps, progress=True
+        )
         typer.echo(replay_table(report, replay.name))
         if output is not None:
             typer.echo(f"wrote {output}/ (eval.json)")
@@ -848,7 +926,7 @@ def eval_(
         trials=trials,
         seeds=tuple(seeds or ()),
         workers=workers,
-        action_steps=action_steps,
+        action_steps=8 if action_steps is None else action_steps,
         flow_steps=flow_steps,
         video=video,
         gripper_hysteresis=gripper_hysteresis,

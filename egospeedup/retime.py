@@ -23,7 +23,7 @@ from egospeedup.episodes import RETIME_KEYS, open_robot_file, read_actions, read
 from egospeedup.errors import UsageError
 from egospeedup.phases import read_phase_table
 from egospeedup.provenance import file_record, run_record, to_json
-from egospeedup.tempo import step_tempo
+from egospeedup.tempo import ramped_step_tempo
 
 DEFAULT_HORIZON = 16
 
@@ -46,6 +46,42 @@ def retime_indices(tempo: ArrayLike, horizon: int) -> NDArray[np.float64]:
     t = np.arange(v.shape[0], dtype=np.float64)[:, None]
     j1 = np.arange(1, horizon + 1, dtype=np.float64)[None, :]
     return t + j1 * v[:, None] - 1.0
+
+
+WINDOWS: tuple[str, ...] = ("start", "integrated")
+"""``retime --window``: ``start`` (Eq. 2 with Eq. 7, the paper's: the whole chunk at the
+tempo of the step it starts at) or ``integrated`` (:func:`integrated_indices`)."""
+
+
+def integrated_indices(tempo: ArrayLike, horizon: int) -> NDArray[np.float64]:
+    """Chunk indices with each entry at the tempo of the step it falls in.
+
+    Eq. (2) takes the whole window at the tempo of its start step ``t`` (Eq. 7), so a
+    window that starts in a fast phase runs fast through the next one. Here the position
+    is integrated entry by entry through the per-step tempo:
+
+        tau_0 = t,   tau_{j+1} = tau_j + v[floor(tau_j)],   idx[t, j] = tau_{j+1} - 1
+
+    (``v`` past the last step is the last step's), the path ``eval --replay`` follows one
+    control step at a time. Within one phase (constant ``v``) it is Eq. (2) exactly:
+    ``tau_{j+1} = t + (j+1) v``.
+
+    Args:
+        tempo: (T,) per-step tempo, ``v > 0``.
+        horizon: H >= 1.
+
+    Returns:
+        (T, H) float64 indices into the episode's actions (not yet clamped).
+    """
+    v = np.asarray(tempo, dtype=np.float64)
+    T = v.shape[0]
+    tau = np.arange(T, dtype=np.float64)
+    out = np.empty((T, horizon), dtype=np.float64)
+    for j in range(horizon):
+        k = np.minimum(np.floor(tau + 1e-9).astype(np.int64), T - 1)
+        tau = tau + v[k]
+        out[:, j] = tau - 1.0
+    return out
 
 
 def demospeedup_indices(
@@ -213,6 +249,8 @@ def retime_file(
     precise_factor: int = 2,
     casual_factor: int = 4,
     link: bool = False,
+    window: str = "start",
+    ramp: float = 0.0,
     progress: bool = False,
 ) -> RetimeSummary:
     """Retime every episode of a robot file and write the result to ``out_path``.
@@ -232,6 +270,14 @@ def retime_file(
     path; h5py and robomimic follow them), so retiming a large image dataset costs what a
     small one does. The source must then stay where it is.
 
+    With a phase tempo (``tempo_path``) two options change how it becomes chunks, both
+    beside the paper's default: ``window="integrated"`` places each chunk entry at the
+    tempo of the step it falls in (:func:`integrated_indices`) instead of the window
+    start's (Eq. 2 with Eq. 7), and ``ramp=W > 0`` replaces Eq. (7)'s jump at each phase
+    boundary by a linear ramp over W steps (:func:`egospeedup.tempo.ramped_step_tempo`);
+    the ``tempo`` dataset then holds the ramped per-step tempo. Both are recorded in
+    ``/data`` (``retime_window``, ``retime_ramp``) and in the provenance.
+
     Raises:
         UsageError: bad option combination, horizon < 1, factor < 1, output = an input,
             chunks that would be almost all padding (:data:`MAX_PADDED`).
@@ -245,6 +291,15 @@ def retime_file(
         raise UsageError(f"--horizon must be >= 1, got {horizon}")
     if factor is not None and not (math.isfinite(factor) and factor >= 1.0):
         raise UsageError(f"--factor must be a finite number >= 1, got {factor}")
+    if window not in WINDOWS:
+        raise UsageError(f"--window {window!r}: expected one of {', '.join(WINDOWS)}")
+    if not (math.isfinite(ramp) and ramp >= 0):
+        raise UsageError(f"--ramp must be a finite number of steps >= 0, got {ramp}")
+    if tempo_path is None and (window != "start" or ramp > 0):
+        raise UsageError(
+            "--window integrated and --ramp shape a phase tempo; give --tempo TEMPO.csv "
+            "(with --factor or --labels they do not apply)"
+        )
     if labels_path is not None and not (precise_factor >= 1 and casual_factor >= 1):
         raise UsageError("--precise-factor and --casual-factor must be integers >= 1")
     robot_path, out_path = Path(robot_path), Path(out_path)
@@ -269,9 +324,11 @@ def retime_file(
             v = (idx[:, -1] - np.arange(ep.length) + 1.0) / horizon
             return idx, v
         if phase_tempo is not None:
-            v = step_tempo(ep.boundaries, phase_tempo[ep.name])
+            v = ramped_step_tempo(ep.boundaries, phase_tempo[ep.name], ramp)
         else:
             v = np.full(ep.length, float(factor), dtype=np.float64)
+        if window == "integrated":
+            return integrated_indices(v, horizon), v
         return retime_indices(v, horizon), v
 
     # refuse an absurd horizon/tempo before building anything (O(T) per episode)
@@ -282,7 +339,7 @@ def retime_file(
         if labels is not None:
             v = low
         elif phase_tempo is not None:
-            v = step_tempo(ep.boundaries, phase_tempo[ep.name])
+            v = ramped_step_tempo(ep.boundaries, phase_tempo[ep.name], ramp)
         else:
             v = float(factor)
         pad_lower += padded_entries(ep.length, v, horizon)
@@ -314,6 +371,8 @@ def retime_file(
         "robot_phases": str(robot_phases_path) if robot_phases_path else None,
         "labels": str(labels_path) if labels_path else None,
         "link": link,
+        "window": window,
+        "ramp": ramp,
         "precise_factor": precise_factor if labels else None,
         "casual_factor": casual_factor if labels else None,
     }
@@ -376,6 +435,8 @@ def retime_file(
             dout.attrs["retime_source"] = str(robot_path)
             dout.attrs["retime_tempo_table"] = str(tempo_path) if tempo_path else ""
             dout.attrs["retime_labels"] = str(labels_path) if labels_path else ""
+            dout.attrs["retime_window"] = window
+            dout.attrs["retime_ramp"] = float(ramp)
             dout.attrs["retime_linked_source"] = str(robot_path.resolve()) if link else ""
             dout.attrs["retime_provenance"] = to_json(provenance)
     return RetimeSummary(

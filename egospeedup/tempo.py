@@ -146,3 +146,63 @@ def step_tempo(boundaries: ArrayLike, phase_tempo: ArrayLike) -> NDArray[np.floa
         (T,) float64 tempo of the training window starting at each step.
     """
     return np.asarray(phase_tempo, dtype=np.float64)[phase_of_step(boundaries)]
+
+
+SHARES: tuple[str, ...] = ("episode", "phase")
+"""``tempo --share``: ``episode`` (the paper's, Eq. 6 per episode) or ``phase``."""
+
+
+def shared_tempo(v_hat: ArrayLike) -> NDArray[np.float64]:
+    """One tempo per phase for every episode: the mean over episodes of Eq. (6)'s ``v̂``.
+
+    ``v_shared[e, p] = (1/E) * sum_e' v̂[e', p]`` (every row the same), so that a state's
+    target speed no longer depends on how slow that one demonstration happened to be
+    (``tempo --share phase``, beside the paper's per-episode tempo). Each ``v̂ >= 1``, so
+    the mean is too.
+
+    Args:
+        v_hat: (E, P) clamped target tempo from :func:`target_tempo`.
+
+    Returns:
+        (E, P) float64, each row equal to the column means.
+    """
+    v = np.asarray(v_hat, dtype=np.float64)
+    return np.broadcast_to(v.mean(axis=0, keepdims=True), v.shape).copy()
+
+
+def ramped_step_tempo(
+    boundaries: ArrayLike, phase_tempo: ArrayLike, width: float
+) -> NDArray[np.float64]:
+    """Eq. (7) with a linear ramp of ``width`` steps around each inner phase boundary.
+
+    Eq. (7) jumps from ``v̂[p-1]`` to ``v̂[p]`` at boundary ``b_p``. Here the tempo is
+    piecewise linear instead: it holds ``v̂[p-1]`` until ``lo = b_p - width/2`` and
+    reaches ``v̂[p]`` at ``hi = b_p + width/2``: ``v(t) = v̂[p-1] + (v̂[p] - v̂[p-1]) * s``
+    for ``lo <= t < hi`` with ``s = (t - lo) / (hi - lo)``. A ramp never reaches past the
+    middle of either neighbouring phase (``lo`` and ``hi`` are clamped there), so ramps do
+    not overlap. Example: boundaries (0, 10, 20), tempo (3, 1), width 4: steps 8..12 take
+    3, 2.5, 2, 1.5, 1.
+    ``width = 0`` is Eq. (7) exactly (:func:`step_tempo`).
+
+    Args:
+        boundaries: (P+1,) boundaries of one episode, ``b_0 = 0``, ``b_P = T``.
+        phase_tempo: (P,) tempo of each phase.
+        width: ramp length in recorded steps, >= 0.
+
+    Returns:
+        (T,) float64 per-step tempo.
+    """
+    v = step_tempo(boundaries, phase_tempo)
+    if width <= 0:
+        return v
+    b = np.asarray(boundaries, dtype=np.float64)
+    vt = np.asarray(phase_tempo, dtype=np.float64)
+    t = np.arange(int(b[0]), int(b[-1]), dtype=np.float64)
+    for p in range(1, len(vt)):
+        lo = max(b[p] - width / 2, (b[p - 1] + b[p]) / 2)
+        hi = min(b[p] + width / 2, (b[p] + b[p + 1]) / 2)
+        inside = (t >= lo) & (t < hi)
+        if hi > lo:
+            s = (t[inside] - lo) / (hi - lo)
+            v[inside] = vt[p - 1] + (vt[p] - vt[p - 1]) * s
+    return v

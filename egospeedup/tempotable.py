@@ -83,6 +83,10 @@ class TempoConfig:
     """steps (paper) or seconds (ratios scaled by human_fps / robot fps)."""
     human_fps: float = DEFAULT_HUMAN_FPS
     """Human recording rate in Hz, used with time_base=seconds."""
+    share: str = "episode"
+    """episode (paper: each episode's own v̂) or phase (every episode the mean over
+    episodes of v̂ per phase, :func:`egospeedup.tempo.shared_tempo`); the ratio columns
+    stay per episode."""
 
 
 @dataclass
@@ -165,6 +169,10 @@ def estimate_tempo(
         rmax = np.broadcast_to(per_ref.max(axis=1)[:, None], shape).copy()
     else:
         raise UsageError(f"unknown scope {config.scope!r}; expected phase or global")
+    if config.share == "phase":
+        v = eq.shared_tempo(v)
+    elif config.share != "episode":
+        raise UsageError(f"unknown share {config.share!r}; expected one of {', '.join(eq.SHARES)}")
 
     provenance = run_record(
         "tempo",

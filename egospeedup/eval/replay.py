@@ -5,6 +5,12 @@ each episode restarts from its recorded initial simulator state; demonstration t
 advances by the tempo ``v(s)`` at each 10 Hz control step and the arm is sent the
 interpolated action ``a(s + v(s) - 1)``, which is what a perfect policy trained on the
 retimed chunks would execute. Success and failure come from the task's physics checks.
+
+With ``action_steps = K`` it replays the way a chunked policy executes instead
+(:func:`replay_episode_chunked`): at each re-plan, the file's own retimed chunk
+``action_chunks[t]`` of the demonstration step ``t`` reached, its first K entries, then
+re-plan at the step those entries reached. It so tells a target problem (the chunks
+themselves fail) from a learning problem (the chunks succeed, the policy does not).
 """
 
 from __future__ import annotations
@@ -19,10 +25,11 @@ import numpy as np
 from egospeedup.atomic import atomic_output
 from egospeedup.episodes import open_robot_file, read_actions, read_robot_index
 from egospeedup.errors import InputError, UsageError
+from egospeedup.eval.grasp import GRASP_TARGET_KEYS, GraspTimer
 from egospeedup.eval.report import render
 from egospeedup.eval.stats import summarize
 from egospeedup.provenance import file_record, run_record, to_json
-from egospeedup.retime import interpolate_actions
+from egospeedup.retime import integrated_indices, interpolate_actions, retime_indices
 from egospeedup.sim import constants as C
 
 SETTLE_S = 2.0
@@ -39,6 +46,7 @@ class TrialRecord:
     failure: str | None
     mean_tempo: float
     steps: int
+    grasp: dict | None = None
 
 
 def _check_replay_file(path: Path, task: str) -> list[str]:
@@ -70,11 +78,19 @@ def _check_replay_file(path: Path, task: str) -> list[str]:
     return index.names
 
 
+def _timer(env, obs: dict) -> GraspTimer | None:
+    if env.task.name not in GRASP_TARGET_KEYS:
+        return None
+    timer = GraspTimer(env.task.name, env.ctrl_dt)
+    timer.start(obs)
+    return timer
+
+
 def replay_episode(
     env, actions: np.ndarray, tempo: np.ndarray, state0: np.ndarray, name: str
 ) -> TrialRecord:
     """Replay one retimed episode open-loop; see the module docstring."""
-    env.set_state(state0)
+    timer = _timer(env, env.set_state(state0))
     monitor = env.task.monitor(env.data)
     T = len(actions)
     s, k, t_success = 0.0, 0, None
@@ -85,7 +101,9 @@ def replay_episode(
         v = float(tempo[min(int(s), T - 1)])
         idx = s + v - 1.0
         a, _ = interpolate_actions(actions, np.array([idx]))
-        env.step(a[0])
+        obs = env.step(a[0])
+        if timer is not None:
+            timer(a[0], obs)
         monitor.update()
         tempos.append(v)
         k += 1
@@ -101,6 +119,10 @@ def replay_episode(
             if after_end > settle_steps:
                 break
         s += v
+    return _record(env, monitor, name, t_success, tempos, k, timer)
+
+
+def _record(env, monitor, name, t_success, tempos, k, timer) -> TrialRecord:
     success, failure = monitor.outcome()
     return TrialRecord(
         name,
@@ -109,7 +131,69 @@ def replay_episode(
         failure,
         float(np.mean(tempos)),
         k,
+        None if timer is None else timer.summary(),
     )
+
+
+def chunk_sources(tempo: np.ndarray, horizon: int, window: str) -> np.ndarray:
+    """(T, H) demonstration indices of a retimed file's chunk entries: Eq. (2)'s
+    ``t + (j+1) v[t] - 1`` (``window = "start"``, and DemoSpeedup's walk approximated by
+    its mean step, exact at the last entry) or :func:`integrated_indices`."""
+    if window == "integrated":
+        return integrated_indices(tempo, horizon)
+    return retime_indices(tempo, horizon)
+
+
+def replay_episode_chunked(
+    env,
+    chunks: np.ndarray,
+    tempo: np.ndarray,
+    state0: np.ndarray,
+    name: str,
+    action_steps: int,
+    window: str = "start",
+) -> TrialRecord:
+    """Replay one retimed episode as a chunked policy executes its targets.
+
+    From demonstration step ``t = 0``: execute ``chunks[t, 0..K-1]`` (K = ``action_steps``,
+    one per control step), then re-plan at ``t' = round(src[t, K-1] + 1)``, the step the
+    last executed entry reached (``src`` from :func:`chunk_sources`). At an integer
+    uniform tempo this is :func:`replay_episode` step for step (tested). The episode ends
+    :data:`SETTLE_S` after an entry at or past the last action, or at the time limit.
+
+    Args:
+        chunks: (T, H, A) the file's ``action_chunks``.
+        tempo: (T,) its ``tempo``.
+        action_steps: K, 1 <= K <= H.
+        window: the file's ``retime_window`` (``start`` or ``integrated``).
+    """
+    timer = _timer(env, env.set_state(state0))
+    monitor = env.task.monitor(env.data)
+    T, H = chunks.shape[:2]
+    src = chunk_sources(np.asarray(tempo, dtype=np.float64), H, window)
+    settle_steps = round(SETTLE_S / env.ctrl_dt)
+    limit = round(env.task.time_limit / env.ctrl_dt)
+    t, k, t_success, tempos, after_end = 0, 0, None, [], 0
+    while k < limit and after_end <= settle_steps:
+        for j in range(action_steps):
+            obs = env.step(chunks[t, j])
+            if timer is not None:
+                timer(chunks[t, j], obs)
+            monitor.update()
+            tempos.append(float(tempo[t]))
+            k += 1
+            if env.has_nan():
+                return TrialRecord(name, False, None, "nan", float(np.mean(tempos)), k)
+            if monitor.success():
+                t_success = k * env.ctrl_dt if t_success is None else t_success
+            else:
+                t_success = None
+            if src[t, j] >= T - 1 - 1e-9:
+                after_end += 1
+            if k >= limit or after_end > settle_steps:
+                break
+        t = min(int(np.floor(src[t, action_steps - 1] + 1.0 + 0.5)), T - 1)
+    return _record(env, monitor, name, t_success, tempos, k, timer)
 
 
 def replay_file(
@@ -118,9 +202,13 @@ def replay_file(
     out_dir: str | Path | None = None,
     *,
     limit: int | None = None,
+    action_steps: int | None = None,
     progress: bool = False,
 ) -> dict:
     """Replay every episode (or the first ``limit``) of a retimed file; write ``eval.json``.
+
+    ``action_steps = K`` replays chunk by chunk (:func:`replay_episode_chunked`); None
+    replays step by step (:func:`replay_episode`).
 
     Raises:
         UsageError: unknown task, bad limit.
@@ -135,6 +223,7 @@ def replay_file(
         raise UsageError(f"--episodes must be >= 1, got {limit}")
     names = _check_replay_file(path, task)[:limit]
     env = UR5eEnv(task)
+    window = "start"
     records = []
     with (
         open_robot_file(path) as f,
@@ -150,14 +239,41 @@ def replay_file(
                     f"states have shape {states.shape}; the {task} model's state has {env.get_state().shape[0]} "
                     "values per step (was it collected for another task?)",
                 )
-            rec = replay_episode(env, read_actions(f, path, name), g["tempo"][()], states[0], name)
+            if action_steps is None:
+                rec = replay_episode(
+                    env, read_actions(f, path, name), g["tempo"][()], states[0], name
+                )
+            else:
+                H = g["action_chunks"].shape[1]
+                if not 1 <= action_steps <= H:
+                    raise UsageError(
+                        f"--action-steps {action_steps} must be between 1 and the file's "
+                        f"horizon H = {H}"
+                    )
+                window = str(f["data"].attrs.get("retime_window", "start"))
+                rec = replay_episode_chunked(
+                    env,
+                    g["action_chunks"][()],
+                    g["tempo"][()],
+                    states[0],
+                    name,
+                    action_steps,
+                    window,
+                )
             records.append(rec)
             bar.update(1)
         retime_prov = f["data"].attrs.get("retime_provenance")
     report = {
         "provenance": run_record(
             "eval --replay",
-            {"task": task, "mode": "replay", "settle_s": SETTLE_S, "episodes": len(names)},
+            {
+                "task": task,
+                "mode": "replay" if action_steps is None else "chunked replay",
+                "action_steps": action_steps,
+                "window": window,
+                "settle_s": SETTLE_S,
+                "episodes": len(names),
+            },
             {"replay": file_record(path)},
         ),
         "retimed_with": json.loads(retime_prov).get("config") if retime_prov else None,
@@ -182,10 +298,11 @@ def replay_table(report: dict, name: str, *, markdown: bool = False) -> str:
         fmt(s["median_time"]),
         *[str(v) for v in s["failures"].values()],
     ]
-    task = report["provenance"]["config"]["task"]
+    cfg = report["provenance"]["config"]
+    task, k = cfg["task"], cfg.get("action_steps")
     return render(
         ["run", "succ.", "mean (s)", "med. (s)", *s["failures"]],
         [row],
-        title=f"{task}: open-loop replay",
+        title=f"{task}: open-loop replay" + (f", chunks of {k} actions" if k else ""),
         markdown=markdown,
     )

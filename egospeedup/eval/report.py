@@ -662,6 +662,75 @@ def parse_tempo_data(
     return out
 
 
+GRASP_HEADER = (
+    "method",
+    "trials",
+    "closed",
+    "succ.",
+    "close h (mm)",
+    "close xy (mm)",
+    "speed (mm/s)",
+    "track (mrad)",
+    "close→lift (steps)",
+    "opening@lift (mm)",
+)
+
+
+def grasp_rows(labels: Sequence[str], trials: Sequence[dict], names: Mapping[str, str]) -> list:
+    """One row per label: medians of the grasp timing over its trials that closed (and
+    over those of them that failed at the grasp, as a second row ``  failed at grasp``)."""
+    from egospeedup.eval.grasp import FIELDS, grasp_summary
+
+    rows = []
+    specs = (".1f", ".1f", ".0f", ".1f", ".1f", ".1f")
+    for label in labels:
+        mine = [t for t in trials if t["run"] == label and t.get("grasp")]
+        if not mine:
+            continue
+        grasp_fail = [t for t in mine if t["failure"] in ("picking", "grasping")]
+        for name, sel in ((names.get(label, label), mine), ("  failed at grasp", grasp_fail)):
+            if not sel:
+                continue
+            g = grasp_summary(sel)
+            rows.append(
+                [
+                    name,
+                    g["trials"],
+                    g["closed"],
+                    sum(t["success"] for t in sel),
+                    *(_f(g[f], sp) for f, sp in zip(FIELDS, specs)),
+                ]
+            )
+    return rows
+
+
+GRASP_NOTE = (
+    "Medians over the trials that closed (`egospeedup.eval.grasp`): TCP height above and "
+    "horizontal distance to the grasp target at the first close command, TCP speed and the "
+    "servo's largest joint tracking error over that control step, control steps from the "
+    "close until the TCP rose 10 mm, finger opening then."
+)
+
+
+def grasp_table(evals: Sequence[Evaluation], names: Mapping[str, str] | None = None) -> str | None:
+    """The grasp timing per task and method (markdown), or None when no trial has it."""
+    names = names or {}
+    parts = []
+    for task, e in _by_task(list(evals)).items():
+        rows = grasp_rows(in_order(e.labels, names), e.trials, names)
+        if rows:
+            parts.append(
+                render(
+                    GRASP_HEADER,
+                    rows,
+                    title=f"{task}: grasp timing",
+                    notes=[GRASP_NOTE],
+                    markdown=True,
+                )
+            )
+    return "\n".join(parts) if parts else None
+
+
 def write_report(
     eval_paths: Sequence[str | Path],
     out_dir: str | Path,
@@ -671,7 +740,8 @@ def write_report(
     alpha: float = ALPHA,
     tempo_data: Sequence[str] = (),
 ) -> list[Path]:
-    """table1.md, table2.md, tempo.png and failures.png in ``out_dir`` from eval.json files
+    """table1.md, table2.md, grasp.md (where trials carry grasp timing), tempo.png and
+    failures.png in ``out_dir`` from eval.json files
     (one per task). ``tempo_data``: :func:`parse_tempo_data` entries for the tempo figure,
     checked before anything is written. Returns the paths written."""
     from egospeedup.atomic import atomic_output
@@ -699,6 +769,11 @@ def write_report(
             tmp.write_text(t2, encoding="utf-8")
         written.append(out / "table2.md")
     shown = {**METHOD_NAMES, **dict(ABLATIONS)}  # figures in the tables' names and order
+    grasp = grasp_table(evals, shown)
+    if grasp is not None:
+        with atomic_output(out / "grasp.md") as tmp:
+            tmp.write_text(grasp, encoding="utf-8")
+        written.append(out / "grasp.md")
     written.append(plot_failures_by_method(out / "failures.png", evals, shown))
     found: dict[str, dict] = {k: {} for k in by}
     for e in evals:

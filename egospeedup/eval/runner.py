@@ -19,7 +19,7 @@ import numpy as np
 
 from egospeedup.atomic import atomic_output
 from egospeedup.errors import InputError, UsageError
-from egospeedup.eval.report import eval_table
+from egospeedup.eval.report import GRASP_HEADER, GRASP_NOTE, eval_table, grasp_rows, render
 from egospeedup.eval.rollout import CONFIRM_S, TrialSpec, rollout
 from egospeedup.eval.stats import ClosedLoopTrial, aggregate
 from egospeedup.provenance import run_record, to_json
@@ -380,6 +380,19 @@ def _write_report(
         tmp.write_text(to_json(report) + "\n", encoding="utf-8")
     with atomic_output(out / "table.md") as tmp:
         tmp.write_text(eval_table(labels, aggs, task, markdown=True), encoding="utf-8")
+    rows = grasp_rows(labels, report["trials"], {})
+    if rows:
+        with atomic_output(out / "grasp.md") as tmp:
+            tmp.write_text(
+                render(
+                    GRASP_HEADER,
+                    rows,
+                    title=f"{task}: grasp timing",
+                    notes=[GRASP_NOTE],
+                    markdown=True,
+                ),
+                encoding="utf-8",
+            )
     plot_eval(out, labels, aggs, task)
     if staging is not None:
         install_videos(staging, out / "videos")

@@ -35,6 +35,8 @@ class ClosedLoopTrial:
     video: str | None = None
     member: int = 0
     timed_out: bool = False
+    grasp: dict | None = None
+    """Grasp timing (:class:`egospeedup.eval.grasp.GraspTimer`), for tasks with a grasp."""
 
 
 def summarize(records: list, failure_kinds: tuple[str, ...]) -> dict:

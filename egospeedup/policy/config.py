@@ -41,6 +41,14 @@ class TrainConfig:
     """Low-dimensional observation keys; empty: every obs/* with one vector per step."""
     obs_steps: int = 2
     """Observation history (paper: 2); the first step is repeated at an episode start."""
+    obs_spacing: str = "1"
+    """Spacing of the observation history in training: ``1`` (the paper's, consecutive
+    recorded steps) or ``tempo``: entry k steps back at ``t - k v``, v the sample's tempo
+    (a retimed file's window tempo, SpeedAug's draw), the spacing the retimed robot sees at
+    deployment (:func:`egospeedup.policy.dataset.spaced_history`). Inference is unchanged."""
+    obs_interp: str = "round"
+    """With ``obs_spacing = tempo``: ``round`` takes the nearest recorded step, ``linear``
+    blends the two around ``t - k v``."""
     obs_clip: float = 1.5
     """Clip normalised observations to [-obs_clip, obs_clip] (training and inference;
     0: off); see :data:`egospeedup.policy.normalizer.OBS_CLIP`."""

@@ -32,6 +32,9 @@ class ChunkData:
         episode_of: (N,) int64 episode index of each step.
         actions: (N, A) float32 recorded actions (SpeedAug builds chunks from them).
         episode_last: (N,) int64 index (into the N steps) of each step's episode end.
+        episode_first: (N,) int64 index (into the N steps) of each step's episode start.
+        tempo: (N,) float64 tempo of the window starting at each step (a retimed file's
+            ``tempo``; 1 for a plain robot file).
         episodes: episode names, in natural order.
         obs_keys, obs_dims: the observation keys used and their sizes.
         retimed: whether the targets came from ``action_chunks``.
@@ -44,6 +47,8 @@ class ChunkData:
     episode_of: np.ndarray
     actions: np.ndarray
     episode_last: np.ndarray
+    episode_first: np.ndarray
+    tempo: np.ndarray
     episodes: list[str]
     obs_keys: list[str]
     obs_dims: list[int]
@@ -73,6 +78,62 @@ def history_indices(length: int, obs_steps: int) -> np.ndarray:
     a T-step episode: ``[t - S + 1, ..., t]``, the first step repeated before the start."""
     t = np.arange(length)
     return np.stack([np.maximum(t - (obs_steps - 1 - s), 0) for s in range(obs_steps)], axis=1)
+
+
+OBS_SPACINGS = ("1", "tempo")
+"""``--obs-spacing``: ``1`` (the paper's: consecutive recorded steps) or ``tempo`` (the
+steps the retimed robot will see at deployment, :func:`spaced_history`)."""
+OBS_INTERPS = ("round", "linear")
+"""How :func:`spaced_history` places a fractional position: the nearest recorded step, or
+a linear blend of the two around it."""
+
+
+def spaced_history(
+    step: np.ndarray,
+    first: np.ndarray,
+    tempo: np.ndarray,
+    obs_steps: int,
+    interp: str = "round",
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Observation history at the spacing a retimed policy sees at deployment.
+
+    A policy trained on chunks at tempo ``v`` advances about ``v`` recorded steps per
+    control step when it runs, so the S observations it conditions on at run time are
+    ``v`` recorded steps apart. This history takes them so in training too: for a sample
+    at (global) step ``t`` of an episode starting at ``first``, history entry ``s``
+    (s = 0..S-1, oldest first, k = S-1-s steps back) sits at the recorded position
+
+        p_s = max(t - k * v, first)
+
+    With ``v = 1`` it is :func:`history_indices` exactly. The paper keeps observation
+    sampling unchanged (Sec. IV-C); this is the ``--obs-spacing tempo`` variant.
+
+    Args:
+        step: (B,) int global step index of each sample.
+        first: (B,) int global index of each sample's episode start.
+        tempo: (B,) float tempo of each sample (v > 0).
+        obs_steps: S >= 1.
+        interp: ``round`` — the nearest step, ``floor(p + 1/2)`` (i1 = i0, w = 0); ``linear`` —
+            ``i0 = floor(p)``, ``i1 = min(i0 + 1, t)``, ``w = p - i0``.
+
+    Returns:
+        ``(i0, i1, w)``: (B, S) int64, (B, S) int64 and (B, S) float64; the observation of
+        entry s is ``(1 - w) o[i0] + w o[i1]``.
+    """
+    if interp not in OBS_INTERPS:
+        raise UsageError(f"obs interpolation {interp!r}: expected one of {', '.join(OBS_INTERPS)}")
+    t = np.asarray(step, dtype=np.int64)[:, None]
+    f0 = np.asarray(first, dtype=np.int64)[:, None]
+    v = np.asarray(tempo, dtype=np.float64)[:, None]
+    back = np.arange(obs_steps - 1, -1, -1, dtype=np.float64)[None, :]
+    p = np.maximum(t - back * v, f0)
+    if interp == "round":
+        i0 = np.minimum(np.floor(p + 0.5).astype(np.int64), t)
+        return i0, i0.copy(), np.zeros(i0.shape)
+    i0 = np.floor(p + 1e-9).astype(np.int64)
+    i1 = np.minimum(i0 + 1, t)
+    w = np.where(i1 > i0, p - i0, 0.0).clip(0.0, 1.0)
+    return i0, i1, w
 
 
 def default_obs_keys(obs: h5py.Group) -> list[str]:
@@ -121,7 +182,7 @@ def load_chunk_data(
                 path, f"episode {names[0]!r}", "has no low-dimensional observations (T, D)"
             )
         obs_parts, chunk_parts, valid_parts, hist_parts, ep_parts = [], [], [], [], []
-        act_parts, last_parts = [], []
+        act_parts, last_parts, first_parts, tempo_parts = [], [], [], []
         dims: list[int] | None = None
         offset = 0
         for e, name in enumerate(names):
@@ -167,6 +228,11 @@ def load_chunk_data(
                     if "chunk_pad" in g
                     else np.zeros(c.shape[:2], bool)
                 )
+                v = np.asarray(g["tempo"][()], dtype=np.float64) if "tempo" in g else np.ones(T)
+                if v.shape != (T,):
+                    raise InputError(
+                        path, where, f"tempo has shape {v.shape}; expected ({T},), one per step"
+                    )
                 if c.shape != (T, horizon, actions.shape[1]) or pad.shape != (T, horizon):
                     raise InputError(
                         path,
@@ -177,7 +243,8 @@ def load_chunk_data(
             else:
                 c, pad = retime_chunks(actions, 1.0, horizon)
                 c = c.astype(np.float32)
-            for arr, label in ((o, "observations"), (c, "action_chunks")):
+                v = np.ones(T)
+            for arr, label in ((o, "observations"), (c, "action_chunks"), (v, "tempo")):
                 if not np.isfinite(arr).all():
                     t = int(np.argwhere(~np.isfinite(arr))[0][0])
                     raise InputError(
@@ -191,6 +258,8 @@ def load_chunk_data(
             ep_parts.append(np.full(T, e, dtype=np.int64))
             act_parts.append(actions.astype(np.float32))
             last_parts.append(np.full(T, offset + T - 1, dtype=np.int64))
+            first_parts.append(np.full(T, offset, dtype=np.int64))
+            tempo_parts.append(v)
             offset += T
     if offset == 0:
         raise InputError(path, "", "the episodes hold no steps; nothing to train on")
@@ -202,6 +271,8 @@ def load_chunk_data(
         episode_of=np.concatenate(ep_parts),
         actions=np.concatenate(act_parts),
         episode_last=np.concatenate(last_parts),
+        episode_first=np.concatenate(first_parts),
+        tempo=np.concatenate(tempo_parts),
         episodes=names,
         obs_keys=keys,
         obs_dims=dims or [],

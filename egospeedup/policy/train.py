@@ -48,7 +48,14 @@ from egospeedup.policy.checkpoint import (
     save_checkpoint,
 )
 from egospeedup.policy.config import TrainConfig
-from egospeedup.policy.dataset import ChunkData, load_chunk_data, speed_chunks
+from egospeedup.policy.dataset import (
+    OBS_INTERPS,
+    OBS_SPACINGS,
+    ChunkData,
+    load_chunk_data,
+    spaced_history,
+    speed_chunks,
+)
 from egospeedup.policy.flow import consistency_count, draw_noise, flow_loss, masked_mse
 from egospeedup.policy.network import count_parameters, ensemble_linear, mlp_forward
 from egospeedup.policy.normalizer import MinMax
@@ -147,10 +154,16 @@ class _Tensors:
         obs_clip: float = 0.0,
         speed_aug: tuple[float, float] | None = None,
         window: int | None = None,
+        obs_interp: str | None = None,
     ) -> None:
         self.obs = obs_n.encode(torch.from_numpy(data.obs).to(device), obs_clip)
         self.rel, self.obs_scale, self.act_scale = rel, obs_n.scale, act_n.scale
         self.hist = torch.from_numpy(data.history[idx]).to(device)
+        self.interp, self.obs_steps = obs_interp, data.history.shape[1]
+        self.first = data.episode_first[idx]
+        if obs_interp is not None and speed_aug is None:  # the file's per-step tempo, fixed
+            i0, i1, w = spaced_history(idx, self.first, data.tempo[idx], self.obs_steps, obs_interp)
+            self.spaced = tuple(torch.from_numpy(a).to(device) for a in (i0, i1, w))
         base = chunk_base(data.obs[idx], rel, data.action_dim)[:, None, :]
         self.speed_aug = speed_aug
         self.window = window
@@ -174,11 +187,12 @@ class _Tensors:
         """(chunks, obs history, mask) of ``rows``; with ``noise`` > 0 the observed joint
         positions are perturbed by eps ~ N(0, noise^2) (the same at every history step) and
         the relative targets by -eps, i.e. the demonstrated absolute targets are kept."""
-        obs = self.obs[self.hist[rows]]
+        tempo = None
         if self.speed_aug is not None:
-            x1, valid = self._speed_batch(rows, generator)
+            x1, valid, tempo = self._speed_batch(rows, generator)
         else:
             x1, valid = self.chunks[rows], self.valid[rows]
+        obs = self._history(rows, tempo)
         if noise > 0 and self.rel is not None:
             o, d = self.rel["offset"], self.rel["dims"]
             eps = noise * torch.randn((len(rows), d), generator=generator, device=x1.device)
@@ -187,6 +201,27 @@ class _Tensors:
             x1 = x1.clone()
             x1[:, :, :d] -= (2.0 * eps / self.act_scale[:d])[:, None, :]
         return x1, obs, valid
+
+    def _history(self, rows: torch.Tensor, tempo: torch.Tensor | None) -> torch.Tensor:
+        """(B, S, D) normalised observation histories of ``rows``: consecutive steps, or
+        with ``--obs-spacing tempo`` spaced by each sample's tempo (the file's, or SpeedAug's
+        draw ``tempo``), see :func:`egospeedup.policy.dataset.spaced_history`."""
+        if self.interp is None:
+            return self.obs[self.hist[rows]]
+        if tempo is None:
+            i0, i1, w = (a[rows] for a in self.spaced)
+        else:
+            r = rows.cpu().numpy()
+            step = self.hist[rows, -1].cpu().numpy()
+            parts = spaced_history(
+                step, self.first[r], tempo.cpu().numpy(), self.obs_steps, self.interp
+            )
+            i0, i1, w = (torch.from_numpy(a).to(rows.device) for a in parts)
+        o0 = self.obs[i0]
+        if self.interp == "round":
+            return o0
+        w = w.to(o0.dtype)[..., None]
+        return o0 * (1 - w) + self.obs[i1] * w
 
     def windows(self, rows: torch.Tensor) -> torch.Tensor:
         """AutoSpeed's (B, N, A) normalised windows of future actions from each row's step
@@ -197,15 +232,15 @@ class _Tensors:
 
     def _speed_batch(
         self, rows: torch.Tensor, generator: torch.Generator | None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """SpeedAug-prior targets: v ~ U[lo, hi] drawn per sample, held within its chunk,
-        chunk = Eq. (2) at v (linear interpolation); the policy gets no speed input."""
+        chunk = Eq. (2) at v (linear interpolation); the policy gets no speed input.
+        Returns (chunks, mask, v)."""
         lo, hi = self.speed_aug
         u = torch.rand(len(rows), generator=generator, device=rows.device, dtype=torch.float64)
-        chunks, pad = speed_chunks(
-            self.actions, self.step[rows], self.last[rows], lo + (hi - lo) * u, self.horizon
-        )
-        return self.act_n.encode(chunks - self.base[rows]), ~pad
+        v = lo + (hi - lo) * u
+        chunks, pad = speed_chunks(self.actions, self.step[rows], self.last[rows], v, self.horizon)
+        return self.act_n.encode(chunks - self.base[rows]), ~pad, v
 
 
 class _Member:
@@ -311,9 +346,10 @@ class _Member:
         clip = self.cfg.obs_clip
         aug = tuple(self.cfg.speed_aug) if self.cfg.speed_aug is not None else None
         w = self.window
-        self.tr = _Tensors(self.data, self.train_idx, o, a, self.device, rel, clip, aug, w)
+        sp = self.cfg.obs_interp if self.cfg.obs_spacing == "tempo" else None
+        self.tr = _Tensors(self.data, self.train_idx, o, a, self.device, rel, clip, aug, w, sp)
         self.va = (
-            _Tensors(self.data, self.val_idx, o, a, self.device, rel, clip, aug, w)
+            _Tensors(self.data, self.val_idx, o, a, self.device, rel, clip, aug, w, sp)
             if len(self.val_idx)
             else None
         )
@@ -346,6 +382,19 @@ def _check_specs(specs: list[MemberSpec], resume: bool) -> list[MemberSpec]:
         raise UsageError("--steps and --batch-size must be >= 1")
     if first.precision not in ("fp32", "bf16"):
         raise UsageError(f"--precision {first.precision!r}: expected fp32 or bf16")
+    if first.obs_spacing not in OBS_SPACINGS:
+        raise UsageError(
+            f"--obs-spacing {first.obs_spacing!r}: expected one of {', '.join(OBS_SPACINGS)}"
+        )
+    if first.obs_interp not in OBS_INTERPS:
+        raise UsageError(
+            f"--obs-interp {first.obs_interp!r}: expected one of {', '.join(OBS_INTERPS)}"
+        )
+    if first.obs_spacing == "tempo" and first.autospeed is not None:
+        raise UsageError(
+            "--obs-spacing tempo is not available with --autospeed: its tempo is selected from "
+            "the network's predictions on the observation history itself"
+        )
     if first.precision != "fp32" and first.autospeed is not None:
         raise UsageError("--precision bf16 applies to plain training; --autospeed trains in fp32")
     dirs = [s.run_dir.resolve() for s in specs]
