@@ -8,7 +8,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= out/demo
 
-.PHONY: install test test-slow lint format demo experiment paper example lerobot-example bench sweep data example-data clean
+.PHONY: install test test-slow lint format demo experiment paper paper-dry paper-smoke diagnosis docs example lerobot-example bench sweep data example-data clean
 
 install: $(STAMP)
 
@@ -24,12 +24,12 @@ test-slow: install
 	$(PY) -m pytest -q -m slow
 
 lint: install
-	$(BIN)/ruff check egospeedup tests bench
-	$(BIN)/ruff format --check egospeedup tests bench
+	$(BIN)/ruff check egospeedup tests bench docs
+	$(BIN)/ruff format --check egospeedup tests bench docs
 
 format: install
-	$(BIN)/ruff format egospeedup tests bench
-	$(BIN)/ruff check --fix egospeedup tests bench
+	$(BIN)/ruff format egospeedup tests bench docs
+	$(BIN)/ruff check --fix egospeedup tests bench docs
 
 DEMO_STEPS ?= 3000
 DEMO_TRIALS ?= 20
@@ -79,6 +79,16 @@ experiment: install
 	$(BIN)/egospeedup eval $(RUNS)/policies/nominal $(RUNS)/policies/global2x $(RUNS)/policies/egospeedup --task $(TASK) --trials $(TRIALS) --workers 2 -o $(RUNS)/eval --video $(VIDEO)
 	@echo "make experiment TASK=$(TASK): $$(( $$(date +%s) - $$(cat $(RUNS)/.t0) )) s"
 
+# The Block grasp diagnosis (docs/diagnosis.md): every intervention against EgoSpeedUp,
+# 2 training seeds x 50 configurations each, then the replay check and the report.
+diagnosis: install
+	bench/block_diagnosis.sh
+	bench/block_diagnosis.sh --report
+
+# The tables in README.md and docs/ from the files `egospeedup report` wrote (never typed).
+docs: install
+	$(PY) docs/render.py
+
 example: install
 	@mkdir -p $(OUT)/example
 	$(BIN)/egospeedup tempo data/example/robot.h5 data/example/human.csv -o $(OUT)/example/tempo.csv --plot $(OUT)/example/tempo.png
@@ -112,13 +122,34 @@ clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache *.egg-info
 
 PAPER ?= runs/paper
-PAPER_STEPS ?=
+PAPER_CONFIG ?=
 PAPER_ARGS ?=
+SNAKE := $(BIN)/snakemake -s experiments/paper/Snakefile
+SMOKE ?= $(shell mktemp -d -u /tmp/egospeedup-smoke.XXXXXX)
 
-# The paper's Table I and II on both tasks: every method x 2 training seeds, 50 held-out
-# configurations each, at each task's budget (TASK_STEPS; PAPER_STEPS=N for one budget).
-# Resumable: run it again and it skips every finished step. JOBS steps (one core each;
-# an evaluation takes its workers) run side by side, each logging to $(PAPER)/logs/.
-# PAPER_ARGS passes more options, e.g. PAPER_ARGS="--task rope --methods nominal egospeedup".
+# The paper's comparison (Table I and II; experiments/paper/Snakefile, options in its
+# config.yaml) on this machine's cores: every (method, seed) policy its own job, one
+# evaluation per method, the report into $(PAPER)/. Resumable: an interrupted training
+# resumes from its checkpoint, a finished evaluation is never redone. More methods or
+# other budgets: PAPER_CONFIG="methods=[paper,beyond] trials=20"; other snakemake
+# options: PAPER_ARGS="--cores 16".
+# On a SLURM cluster: $(SNAKE) --profile experiments/paper/profiles/slurm --config device=cuda
 paper: install
-	$(PY) -m egospeedup.paper --out $(PAPER) $(if $(PAPER_STEPS),--steps $(PAPER_STEPS)) --trials $(TRIALS) --jobs $(JOBS) $(PAPER_ARGS)
+	$(SNAKE) --profile experiments/paper/profiles/local $(PAPER_ARGS) --config out=$(PAPER) $(PAPER_CONFIG)
+
+# What `make paper` would run, without running it.
+paper-dry: install
+	$(SNAKE) --profile experiments/paper/profiles/local $(PAPER_ARGS) --dry-run --quiet rules --config out=$(PAPER) $(PAPER_CONFIG)
+
+# The whole workflow, every registered method, on tiny budgets (3 demonstrations per task,
+# 16 steps, 1 seed, 1 trial; 10 human demonstrations for the M = 10 ablation) in a temporary folder; then a second run, which must have
+# nothing to do.
+paper-smoke: install
+	@mkdir -p $(SMOKE)/data
+	$(BIN)/egospeedup collect --task block --robot-demos 3 --human-demos 10 --seed 0 -o $(SMOKE)/data/block
+	$(BIN)/egospeedup collect --task rope --robot-demos 3 --human-demos 10 --seed 0 -o $(SMOKE)/data/rope
+	$(SNAKE) --profile experiments/paper/profiles/local --config out=$(SMOKE)/runs data=$(SMOKE)/data \
+		'steps={block: 16, rope: 16}' 'seeds=[0]' trials=1 'methods=[paper,beyond]'
+	$(SNAKE) --profile experiments/paper/profiles/local --config out=$(SMOKE)/runs data=$(SMOKE)/data \
+		'steps={block: 16, rope: 16}' 'seeds=[0]' trials=1 'methods=[paper,beyond]' --dry-run \
+		| grep -q "Nothing to be done" && echo "paper-smoke: second run has nothing to do ($(SMOKE))"

@@ -4,6 +4,8 @@
 # (100 paired trials, the same as runs/paper/block/eval/egospeedup). Resumable: a policy
 # with its loss.png is done, an evaluation with its eval.json is not redone (FORCE_EVAL=1
 # redoes them). Usage: bench/block_diagnosis.sh [NAME ...]   (default: every intervention)
+#        bench/block_diagnosis.sh --report   the chunked replay check of every training file
+#        made, then OUT/report/ (egospeedup report --against egospeedup over OUT/eval/*).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EXE=${EXE:-.venv/bin/egospeedup}
@@ -16,16 +18,50 @@ mkdir -p "$OUT/logs"
 
 # name | training file | tempo options | retime options | train options
 INTERVENTIONS=(
-  "ego_obs|egospeedup||--tempo TEMPO|--obs-spacing tempo"
+  "egospeedup_obs|egospeedup||--tempo TEMPO|--obs-spacing tempo"
   "egospeedup|egospeedup||--tempo TEMPO|"
   "ego_integrated|ego_integrated||--tempo TEMPO --window integrated|"
   "ego_ramp|ego_ramp||--tempo TEMPO --ramp 10|"
   "ego_shared|ego_shared|--share phase|--tempo TEMPO|"
   "nominal|nominal||--factor 1|"
-  "ego_obs_linear|egospeedup||--tempo TEMPO|--obs-spacing tempo --obs-interp linear"
+  "egospeedup_obs_linear|egospeedup||--tempo TEMPO|--obs-spacing tempo --obs-interp linear"
   "global2x_obs|global2x||--factor 2|--obs-spacing tempo"
 )
 want=("$@")
+
+if [[ "${1:-}" == "--report" ]]; then
+  for h5 in "$OUT"/*.h5; do
+    ks="8"; [[ "$(basename "$h5")" == egospeedup.h5 ]] && ks="4 8 16"
+    for k in $ks; do
+      rp="$OUT/replay/$(basename "$h5" .h5)_k$k"
+      [[ -f "$rp/eval.json" ]] || $EXE eval --task block --replay "$h5" --action-steps $k -o "$rp" >/dev/null
+    done
+  done
+  ${PY:-.venv/bin/python} - "$OUT" <<'PY'
+import json, sys
+from pathlib import Path
+from egospeedup.eval.report import render
+out = Path(sys.argv[1]); rows = []
+for f in sorted((out / "replay").glob("*/eval.json")):
+    r = json.loads(f.read_text()); s = r["summary"]; c = r["provenance"]["config"]
+    name = f.parent.name.rsplit("_k", 1)[0]
+    rows.append([name, c["action_steps"], c["window"], f"{s['successes']}/{s['trials']}",
+                 "-" if s["mean_time"] is None else f"{s['mean_time']:.2f}",
+                 *[str(v) for v in s["failures"].values()]])
+kinds = list(s["failures"])
+text = render(["training file", "K", "window", "succ.", "mean (s)", *kinds], rows,
+              title="block: chunked open-loop replay of the training targets",
+              notes=["Each demonstration replayed from its recorded initial state as a chunked "
+                     "policy executes its targets (`eval --replay FILE --action-steps K`)."],
+              markdown=True)
+(out / "report").mkdir(parents=True, exist_ok=True)
+(out / "report" / "replay.md").write_text(text, encoding="utf-8")
+print(f"wrote {out / 'report' / 'replay.md'}")
+PY
+  $EXE report "$OUT"/eval/* -o "$OUT/report" --against egospeedup >/dev/null
+  echo "wrote $OUT/report/ (against_egospeedup.md, grasp.md, table1.md, ...)"
+  exit 0
+fi
 
 for spec in "${INTERVENTIONS[@]}"; do
   IFS='|' read -r name file topts ropts trainopts <<<"$spec"

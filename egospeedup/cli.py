@@ -21,6 +21,7 @@ import typer
 from typer.core import TyperArgument, TyperCommand, TyperGroup
 
 from egospeedup import __version__
+from egospeedup import methods as _registry
 from egospeedup.errors import EgoSpeedupError, UsageError
 
 
@@ -238,7 +239,8 @@ def tempo(
     write_tempo_table(output, result)
     title = (
         f"tempo over {len(result.episodes)} robot episodes, {len(result.refs)} human references "
-        f"({config.scope}, {config.agg}, {config.time_base})"
+        f"({config.scope}, {config.agg}, {config.time_base}"
+        + (", shared by every episode)" if config.share == "phase" else ")")
     )
     typer.echo(format_table(SUMMARY_HEADER, summary_rows(result), title))
     typer.echo(f"wrote {output} (+ {output.name}.json)")
@@ -940,7 +942,9 @@ def eval_(
     typer.echo(report["table"])
     n_videos = sum(1 for t in report["trials"] if t["video"])
     typer.echo(
-        f"wrote {output}/ (eval.json, table.md, success_time.png, failures.png"
+        f"wrote {output}/ (eval.json, table.md, "
+        + ("grasp.md, " if (output / "grasp.md").is_file() else "")
+        + "success_time.png, failures.png"
         + (f", videos/ with {n_videos} MP4 files" if video else "")
         + ")"
     )
@@ -1046,6 +1050,63 @@ def export_lerobot_(
     )
 
 
+@app.command("methods", cls=_Command)
+def methods_(
+    label: Annotated[
+        str | None,
+        typer.Argument(help="One method's label: print its entry in full.", show_default=False),
+    ] = None,
+    table: Annotated[
+        str | None,
+        typer.Option(
+            help="Only the methods of one table: I, II or beyond.  \\[default: all]",
+            show_default=False,
+        ),
+    ] = None,
+) -> None:
+    """List the registered methods: label, table, name and how its policy is made.
+
+    The label is the method's folder under OUT/<task>/policies/ and OUT/<task>/eval/ in
+    the paper workflow and its row in the tables; the recipe is the `retime` options
+    that make its training file and the `train` options it adds.
+
+    Example: egospeedup methods --table II
+    """
+    from egospeedup.display import format_table
+    from egospeedup.methods import REGISTRY, TABLES, get
+
+    if table is not None and table not in TABLES:
+        raise UsageError(f"--table {table!r}: expected one of {', '.join(TABLES)}")
+    if label is not None:
+        m = get(label)
+        for key, value in (
+            ("label", m.label),
+            ("name", m.name),
+            ("table", m.table),
+            ("what it does", m.summary),
+            ("recipe", _recipe(m)),
+            ("changes", m.base or "-"),
+        ):
+            typer.echo(f"{key:<13} {value}")
+        return
+    rows = [
+        [m.label, m.table, m.name, _recipe(m)]
+        for m in REGISTRY.values()
+        if table is None or m.table == table
+    ]
+    typer.echo(format_table(["label", "table", "name", "recipe"], rows, f"{len(rows)} methods"))
+
+
+def _recipe(m) -> str:
+    """How a registered method's policy is made, in the commands' words."""
+    if m.data == "retimed":
+        made = " ".join(m.retime).replace("{tempo}", f"{m.tempo_table}.csv")
+        data = "retime " + made.replace("{labels}", "labels.csv")
+    else:
+        data = "robot.h5" if m.data == "robot" else f"{m.data}.h5"
+    return data + (f"; train {' '.join(m.train)}" if m.train else "")
+
+
 @app.command(cls=_Command)
 def report(
     evals: Annotated[
@@ -1063,10 +1124,10 @@ def report(
     ],
     nominal: Annotated[
         str, typer.Option(help="Label of the reference method (speedup 1).")
-    ] = "nominal",
+    ] = _registry.REFERENCE,
     ours: Annotated[
         str, typer.Option(help="Label of the method the significance marks test.")
-    ] = "egospeedup",
+    ] = _registry.OURS,
     tempo_data: Annotated[
         list[str] | None,
         typer.Option(
@@ -1075,6 +1136,14 @@ def report(
             help="[TASK:]LABEL=FILE.h5 (a retimed file or an AutoSpeed ratio_tempo.h5) or "
             "[TASK:]LABEL=LO:HI (a SpeedAug range): the tempo figure's source for that method, "
             "in place of the one its runs' config.json names. Repeatable.",
+            show_default=False,
+        ),
+    ] = None,
+    against: Annotated[
+        str | None,
+        typer.Option(
+            help="Also write against_LABEL.md: every method against this one over their "
+            "paired trials (success difference and p, time, failures, grasp timing).",
             show_default=False,
         ),
     ] = None,
@@ -1092,7 +1161,10 @@ def report(
     """
     from egospeedup.eval.report import write_report
 
-    for p in write_report(evals, output, nominal=nominal, ours=ours, tempo_data=tempo_data or []):
+    written = write_report(
+        evals, output, nominal=nominal, ours=ours, tempo_data=tempo_data or [], against=against
+    )
+    for p in written:
         typer.echo(f"wrote {p}")
     table = (output / "table1.md").read_text(encoding="utf-8")
     typer.echo(table)

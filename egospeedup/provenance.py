@@ -69,8 +69,41 @@ def file_record(
     return rec
 
 
+def git_commit() -> str:
+    """The commit of the code that runs (``<sha>``, ``<sha>+dirty`` with uncommitted
+    changes to tracked files), or ``not a git checkout``."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    try:
+        sha = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"],
+            capture_output=True, text=True, timeout=10, check=True,
+        ).stdout.strip()  # fmt: skip
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True, text=True, timeout=10, check=True,
+        ).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return "not a git checkout"
+    return sha + ("+dirty" if dirty else "") if sha else "not a git checkout"
+
+
+def cpu_model() -> str:
+    """The host CPU's model name (``/proc/cpuinfo``; else ``platform.processor()``)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
+
+
 def run_record(command: str, config: dict, inputs: dict[str, dict]) -> dict:
-    """The provenance block written beside (or inside) every output."""
+    """The provenance block written beside (or inside) every output: the tool, the
+    command line, when, the code's git commit, the host's CPU, the configuration and the
+    inputs' fingerprints."""
     return {
         "tool": "egospeedup",
         "version": __version__,
@@ -78,6 +111,8 @@ def run_record(command: str, config: dict, inputs: dict[str, dict]) -> dict:
         "argv": sys.argv,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "python": platform.python_version(),
+        "git_commit": git_commit(),
+        "host_cpu": cpu_model(),
         "config": config,
         "inputs": inputs,
     }

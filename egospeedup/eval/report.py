@@ -14,8 +14,9 @@ from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from egospeedup import methods as registry
 from egospeedup.errors import InputError, UsageError
-from egospeedup.eval.stats import paired_t_test
+from egospeedup.eval.stats import pair_key, paired_tests
 
 ALPHA = 0.05
 """Significance level of the marks in every table."""
@@ -159,10 +160,6 @@ def _same_policies(a: Evaluation, b: Evaluation, label: str) -> bool:
     return a.run_dirs.get(label, ()) == b.run_dirs.get(label, ())
 
 
-def _key(t: dict) -> tuple:
-    return (t["config"], t["member"], t["seed"])
-
-
 def _stats(trials: list[dict]) -> dict:
     times = sorted(t["time"] for t in trials if t["success"])
     n, k = len(trials), sum(bool(t["success"]) for t in trials)
@@ -176,18 +173,6 @@ def _stats(trials: list[dict]) -> dict:
         "mean": sum(times) / len(times) if times else None,
         "median": med,
     }
-
-
-def paired_tests(a: list[dict], b: list[dict]) -> tuple[dict, dict]:
-    """(success test, time test) of trials ``a`` against ``b``: success over all pairs,
-    time over the pairs where both succeeded."""
-    ref = {_key(t): t for t in b}
-    pairs = [(t, ref[_key(t)]) for t in a if _key(t) in ref]
-    succ = paired_t_test(
-        [float(x["success"]) for x, _ in pairs], [float(y["success"]) for _, y in pairs]
-    )
-    both = [(x, y) for x, y in pairs if x["success"] and y["success"]]
-    return succ, paired_t_test([x["time"] for x, _ in both], [y["time"] for _, y in both])
 
 
 def _by_task(evals: list[Evaluation]) -> dict[str, Evaluation]:
@@ -216,7 +201,7 @@ def _by_task(evals: list[Evaluation]) -> dict[str, Evaluation]:
                     f"{', '.join(have.run_dirs.get(m, ()))}); one label must be one method "
                     "(compared by checkpoint hash where eval recorded it)"
                 )
-            if {_key(t) for t in e.of(m)} & {_key(t) for t in have.of(m)}:
+            if {pair_key(t) for t in e.of(m)} & {pair_key(t) for t in have.of(m)}:
                 raise UsageError(
                     f"{e.path} and {merged} both evaluate {m!r} on {e.task} on the same "
                     "trials (configuration, training seed, sampling seed); give each method "
@@ -247,12 +232,13 @@ def _methods(evals: dict[str, Evaluation]) -> list[str]:
 def table1(
     evals: list[Evaluation],
     *,
-    nominal: str = "nominal",
-    ours: str = "egospeedup",
+    nominal: str = registry.REFERENCE,
+    ours: str = registry.OURS,
     alpha: float = ALPHA,
     markdown: bool = True,
     names: Mapping[str, str] | None = None,
     exclude: Collection[str] = (),
+    title: str = "Table I: main results",
 ) -> str:
     """The paper's Table I: per task Succ. (k/n, %), Mean and Med. successful time (s),
     Speedup against Nominal; Total: success pooled over the tasks and Speedup =
@@ -348,7 +334,7 @@ def table1(
         f"of {name(nominal)}'s mean successful time / the method's.",
         _sources_note(by),
     ]
-    return render(header, rows, title="Table I: main results", notes=notes, markdown=markdown)
+    return render(header, rows, title=title, notes=notes, markdown=markdown)
 
 
 def _sources_note(by: dict[str, Evaluation]) -> str:
@@ -371,7 +357,7 @@ def table2(
     evals: list[Evaluation],
     ablations: Sequence[tuple[str, str]],
     *,
-    ours: str = "egospeedup",
+    ours: str = registry.OURS,
     alpha: float = ALPHA,
     markdown: bool = True,
     name: str | None = None,
@@ -531,25 +517,12 @@ def plot_tempo_progress(
 
 
 # ----------------------------------------------------------------------------- the report
-METHOD_NAMES = {
-    "nominal": "Nominal",
-    "global2x": "Global 2x",
-    "global4x": "Global 4x",
-    "demospeedup": "DemoSpeedup",
-    "speedaug": "SpeedAug-prior",
-    "autospeed": "AutoSpeed",
-    "egospeedup": "EgoSpeedUp",
-}
-"""Table I's rows in the paper's order: the method label (its run folder's name in
-``make paper``) and the paper's name."""
-ABLATIONS = (
-    ("ego_global", "EgoSpeedUp w/ Global Tempo"),
-    ("ego_m5", "EgoSpeedUp w/ M=5"),
-    ("ego_m10", "EgoSpeedUp w/ M=10"),
-    ("ego_median", "EgoSpeedUp w/ Median Aggregation"),
-)
-"""Table II's rows: the method label (its run folder's name in ``make paper``) and the
-paper's description."""
+METHOD_NAMES = {m.label: m.name for m in registry.in_table("I")}
+"""Table I's rows in the paper's order (label -> the paper's name), from the registry."""
+ABLATIONS = tuple((m.label, m.name) for m in registry.in_table("II"))
+"""Table II's rows (label, the paper's description), from the registry."""
+BEYOND = {m.label: m.name for m in registry.in_table("beyond")}
+"""The variants beyond the paper (label -> name): reported beside the paper's tables."""
 
 
 def tempo_sources(e: Evaluation) -> dict[str, Path | tuple[float, float]]:
@@ -563,6 +536,10 @@ def tempo_sources(e: Evaluation) -> dict[str, Path | tuple[float, float]]:
 
     d = json.loads(e.path.read_text(encoding="utf-8"))
     out: dict[str, Path | tuple[float, float]] = {}
+    for label in e.labels:  # a registered method's drawn range needs no run at hand
+        m = registry.REGISTRY.get(label)
+        if m is not None and m.speed_aug is not None:
+            out[label] = m.speed_aug
     for label, rec in d["provenance"].get("inputs", {}).items():
         runs = rec.get("runs") or []
         if not runs:
@@ -712,36 +689,122 @@ GRASP_NOTE = (
 )
 
 
+def grasp_markdown(
+    task: str, labels: Sequence[str], trials: Sequence[dict], names: Mapping[str, str]
+) -> str | None:
+    """One task's grasp timing table (markdown), or None when no trial carries it."""
+    rows = grasp_rows(labels, trials, names)
+    if not rows:
+        return None
+    title = f"{task}: grasp timing"
+    return render(GRASP_HEADER, rows, title=title, notes=[GRASP_NOTE], markdown=True)
+
+
 def grasp_table(evals: Sequence[Evaluation], names: Mapping[str, str] | None = None) -> str | None:
     """The grasp timing per task and method (markdown), or None when no trial has it."""
     names = names or {}
+    parts = [
+        grasp_markdown(task, in_order(e.labels, names), e.trials, names)
+        for task, e in _by_task(list(evals)).items()
+    ]
+    parts = [p for p in parts if p]
+    return "\n".join(parts) if parts else None
+
+
+def against_table(
+    evals: Sequence[Evaluation],
+    reference: str,
+    names: Mapping[str, str] | None = None,
+    *,
+    alpha: float = ALPHA,
+) -> str:
+    """Each method against ``reference`` over their paired trials, per task (markdown).
+
+    Per method: success (and per training seed), the difference in success from the
+    reference in percentage points with the paired t-test's p, the mean successful time
+    with the p of the time difference over the trials both succeeded, the failures by
+    phase, and the grasp timing medians (close height, close-to-lift steps) where the
+    trials carry it. Rows follow ``names``' order (others after).
+
+    Raises:
+        UsageError: ``reference`` is not evaluated on a task.
+    """
+    from egospeedup.eval.grasp import grasp_summary
+
+    names = names or {}
     parts = []
     for task, e in _by_task(list(evals)).items():
-        rows = grasp_rows(in_order(e.labels, names), e.trials, names)
-        if rows:
-            parts.append(
-                render(
-                    GRASP_HEADER,
-                    rows,
-                    title=f"{task}: grasp timing",
-                    notes=[GRASP_NOTE],
-                    markdown=True,
-                )
+        if reference not in e.labels:
+            raise UsageError(
+                f"--against {reference}: {task} has no such method; expected one of "
+                f"{', '.join(e.labels)}"
             )
-    return "\n".join(parts) if parts else None
+        ref = e.of(reference)
+        members = sorted({t["member"] for t in e.trials})
+        rows = []
+        for m in in_order(e.labels, names):
+            mine = e.of(m)
+            st = _stats(mine)
+            seeds = "+".join(
+                str(sum(t["success"] for t in mine if t["member"] == k)) for k in members
+            )
+            if m == reference:
+                d_succ, d_time = "-", "-"
+            else:
+                succ, time = paired_tests(mine, ref)
+                d = succ.get("mean_diff")
+                d_succ = "-" if d is None else f"{100 * d:+.0f} pp (p {_f(_p(succ), '.2g')})"
+                d_time = _f(_p(time), ".2g")
+            fails = {k: sum(t["failure"] == k for t in mine) for k in e.failure_kinds}
+            g = grasp_summary(mine)
+            rows.append(
+                [
+                    names.get(m, m),
+                    f"{st['successes']}/{st['trials']} ({seeds})",
+                    d_succ,
+                    _f(st["mean"]),
+                    d_time,
+                    *[str(v) for v in fails.values()],
+                    _f(g["close_h_mm"], ".1f"),
+                    _f(g["lift_steps"], ".1f"),
+                ]
+            )
+        header = [
+            "method",
+            "succ. (per seed)",
+            f"vs {names.get(reference, reference)}",
+            "mean (s)",
+            "p time",
+            *e.failure_kinds,
+            "close h (mm)",
+            "close→lift",
+        ]
+        note = (
+            f"Paired over (configuration, training seed, sampling seed) with "
+            f"{names.get(reference, reference)}: success difference in percentage points and "
+            f"the two-sided paired t-test's p (p < {alpha} significant); p time over the "
+            "trials both succeeded. Grasp timing: medians over the trials that closed."
+        )
+        parts.append(
+            render(header, rows, title=f"{task}: against {names.get(reference, reference)}",
+                   notes=[note, _sources_note({task: e})], markdown=True)
+        )  # fmt: skip
+    return "\n".join(parts)
 
 
 def write_report(
     eval_paths: Sequence[str | Path],
     out_dir: str | Path,
     *,
-    nominal: str = "nominal",
-    ours: str = "egospeedup",
+    nominal: str = registry.REFERENCE,
+    ours: str = registry.OURS,
     alpha: float = ALPHA,
     tempo_data: Sequence[str] = (),
+    against: str | None = None,
 ) -> list[Path]:
     """table1.md, table2.md, grasp.md (where trials carry grasp timing), tempo.png and
-    failures.png in ``out_dir`` from eval.json files
+    failures.png in ``out_dir`` (and against_<LABEL>.md with ``against``,
+    :func:`against_table`) from eval.json files
     (one per task). ``tempo_data``: :func:`parse_tempo_data` entries for the tempo figure,
     checked before anything is written. Returns the paths written."""
     from egospeedup.atomic import atomic_output
@@ -749,6 +812,9 @@ def write_report(
     evals = [load_evaluation(p) for p in eval_paths]
     by = _by_task(evals)
     given = parse_tempo_data(tempo_data, evals)
+    against_text = (  # checked before anything is written
+        None if against is None else against_table(evals, against, registry.names(), alpha=alpha)
+    )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -758,17 +824,41 @@ def write_report(
         ours=ours,
         alpha=alpha,
         names=METHOD_NAMES,
-        exclude=[label for label, _ in ABLATIONS],
+        exclude=[label for label, _ in ABLATIONS] + list(BEYOND),
     )
     with atomic_output(out / "table1.md") as tmp:
         tmp.write_text(t1, encoding="utf-8")
     written.append(out / "table1.md")
+    labels = {m for e in by.values() for m in e.labels}
+    beyond = [m for m in BEYOND if m in labels]
+    if beyond and nominal in labels:  # the variants beside the paper's protocol
+        bases = [registry.REGISTRY[m].base for m in beyond]
+        keep = {nominal, *beyond, *(b for b in bases if b in labels)}
+        shown_b = {k: v for k, v in {**METHOD_NAMES, **BEYOND}.items() if k in keep}
+        ref = registry.OURS_BEYOND if registry.OURS_BEYOND in labels else ours
+        tb = table1(
+            evals,
+            nominal=nominal,
+            ours=ref,
+            alpha=alpha,
+            names=shown_b,
+            exclude=labels - keep,
+            title="Table I beside the paper: the variants beyond it, with the methods they change",
+        )
+        with atomic_output(out / "table1_beyond.md") as tmp:
+            tmp.write_text(tb, encoding="utf-8")
+        written.append(out / "table1_beyond.md")
     if all(ours in e.labels for e in by.values()):  # Table II pools over every task
         t2 = table2(evals, ABLATIONS, ours=ours, alpha=alpha, name=METHOD_NAMES.get(ours, ours))
         with atomic_output(out / "table2.md") as tmp:
             tmp.write_text(t2, encoding="utf-8")
         written.append(out / "table2.md")
-    shown = {**METHOD_NAMES, **dict(ABLATIONS)}  # figures in the tables' names and order
+    shown = registry.names()  # figures in the tables' names and order
+    if against_text is not None:
+        path = out / f"against_{against}.md"
+        with atomic_output(path) as tmp:
+            tmp.write_text(against_text, encoding="utf-8")
+        written.append(path)
     grasp = grasp_table(evals, shown)
     if grasp is not None:
         with atomic_output(out / "grasp.md") as tmp:

@@ -19,7 +19,7 @@ import numpy as np
 
 from egospeedup.atomic import atomic_output
 from egospeedup.errors import InputError, UsageError
-from egospeedup.eval.report import GRASP_HEADER, GRASP_NOTE, eval_table, grasp_rows, render
+from egospeedup.eval.report import eval_table, grasp_markdown
 from egospeedup.eval.rollout import CONFIRM_S, TrialSpec, rollout
 from egospeedup.eval.stats import ClosedLoopTrial, aggregate
 from egospeedup.provenance import run_record, to_json
@@ -102,7 +102,8 @@ def check_run_for_task(
     environment, and its checkpoint must have trained all its configured steps.
 
     ``env_dims``: observation key -> size, as the task's environment produces them.
-    Returns ``{"trained_steps", "steps", "data_sha256", "horizon"}`` for the report.
+    Returns ``{"trained_steps", "steps", "data_sha256", "horizon", "train_flow_steps"}``
+    for the report.
     """
     from egospeedup.policy.checkpoint import load_checkpoint, read_run_config
 
@@ -150,6 +151,7 @@ def check_run_for_task(
         "steps": steps,
         "data_sha256": config["data"].get("sha256"),
         "horizon": int(model["horizon"]),
+        "train_flow_steps": int(config["train"].get("flow_steps", 10)),
     }
 
 
@@ -342,6 +344,7 @@ def evaluate_runs(
                         {
                             "run_dir": str(r),
                             **run_info[str(r)],
+                            "flow_steps": config.flow_steps or run_info[str(r)]["train_flow_steps"],
                             "checkpoint_sha256": _sha256(r / "checkpoint.pt"),
                         }
                         for r in m.runs
@@ -380,19 +383,10 @@ def _write_report(
         tmp.write_text(to_json(report) + "\n", encoding="utf-8")
     with atomic_output(out / "table.md") as tmp:
         tmp.write_text(eval_table(labels, aggs, task, markdown=True), encoding="utf-8")
-    rows = grasp_rows(labels, report["trials"], {})
-    if rows:
+    grasp = grasp_markdown(task, labels, report["trials"], {})
+    if grasp is not None:
         with atomic_output(out / "grasp.md") as tmp:
-            tmp.write_text(
-                render(
-                    GRASP_HEADER,
-                    rows,
-                    title=f"{task}: grasp timing",
-                    notes=[GRASP_NOTE],
-                    markdown=True,
-                ),
-                encoding="utf-8",
-            )
+            tmp.write_text(grasp, encoding="utf-8")
     plot_eval(out, labels, aggs, task)
     if staging is not None:
         install_videos(staging, out / "videos")

@@ -85,14 +85,38 @@ def paired_t_test(a: list[float], b: list[float]) -> dict:
     }
 
 
+def pair_key(t) -> tuple:
+    """The key trials pair by: (configuration, training-seed index, sampling seed); a
+    trial record as a dict (eval.json) or a :class:`ClosedLoopTrial`."""
+    if isinstance(t, dict):
+        return (t["config"], t["member"], t["seed"])
+    return (t.config, t.member, t.seed)
+
+
+def _get(t, name: str):
+    return t[name] if isinstance(t, dict) else getattr(t, name)
+
+
+def paired_tests(a: list, b: list) -> tuple[dict, dict]:
+    """(success test, time test) of trials ``a`` against ``b``, paired by
+    :func:`pair_key`: success over every pair, time over the pairs where both succeeded.
+    The one implementation of pairing, for ``eval``'s table and every ``report`` table."""
+    ref = {pair_key(t): t for t in b}
+    pairs = [(t, ref[pair_key(t)]) for t in a if pair_key(t) in ref]
+    succ = paired_t_test(
+        [float(_get(x, "success")) for x, _ in pairs], [float(_get(y, "success")) for _, y in pairs]
+    )
+    both = [(x, y) for x, y in pairs if _get(x, "success") and _get(y, "success")]
+    time = paired_t_test([_get(x, "time") for x, _ in both], [_get(y, "time") for _, y in both])
+    return succ, time
+
+
 def aggregate(
     trials: list[ClosedLoopTrial], n_runs: int, failure_kinds: tuple[str, ...]
 ) -> list[dict]:
     """Per method: success, mean/median successful time, speedup and paired tests vs
     method 0. Trials pair by (configuration, training-seed index, sampling seed)."""
     by_run = [[t for t in trials if t.run == r] for r in range(n_runs)]
-    key = lambda t: (t.config, t.member, t.seed)
-    ref = {key(t): t for t in by_run[0]}
     out = []
     for r, ts in enumerate(by_run):
         agg = summarize(ts, failure_kinds)
@@ -100,12 +124,7 @@ def aggregate(
         ref_mean = out[0]["mean_time"] if out else agg["mean_time"]
         agg["speedup"] = (ref_mean / agg["mean_time"]) if ref_mean and agg["mean_time"] else None
         if r > 0:
-            pairs = [(t, ref[key(t)]) for t in ts if key(t) in ref]
-            agg["t_test_success"] = paired_t_test(
-                [float(a.success) for a, _ in pairs], [float(b.success) for _, b in pairs]
-            )
-            both = [(a, b) for a, b in pairs if a.success and b.success]
-            agg["t_test_time"] = paired_t_test([a.time for a, _ in both], [b.time for _, b in both])
+            agg["t_test_success"], agg["t_test_time"] = paired_tests(ts, by_run[0])
         inf = sum(t.inference_s for t in ts)
         phys = sum(t.physics_s for t in ts)
         agg["inference_fraction"] = inf / max(inf + phys, 1e-12)

@@ -1,0 +1,15 @@
+# The paper's comparison (experiments/paper/Snakefile). Every key can be overridden on the
+# command line: snakemake ... --config trials=20 seeds=[0] methods=[nominal,egospeedup]
+out: runs/paper          # OUT/<task>/{tempo tables, retimed files, policies/, eval/}, OUT/table1.md
+data: data               # DATA/<task>/robot.h5 and human.csv
+tasks: [block, rope]
+steps: {}                # optimiser steps per task (batch 256); empty: egospeedup.policy.config.TASK_STEPS
+seeds: [0, 1]            # training seeds, each policy its own job
+trials: 50               # held-out configurations per training seed
+eval_workers: 2          # worker processes of one evaluation (its threads)
+device: cpu              # cpu or cuda: cuda gives every training job a `gpu` resource
+# methods: labels of `egospeedup methods`, or the groups "paper" (Table I and II), "obs"
+# (every retimed method of Table I with tempo-spaced observations: the table beside
+# Table I) and "beyond" (every variant beyond the paper). A method already evaluated is
+# never redone.
+methods: [paper, obs]

@@ -1,0 +1,194 @@
+"""The methods registry, `egospeedup methods`, and the paper workflow on Snakemake."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from egospeedup import methods as M
+
+ROOT = Path(__file__).resolve().parents[1]
+SNAKEFILE = ROOT / "experiments" / "paper" / "Snakefile"
+PROFILE = ROOT / "experiments" / "paper" / "profiles" / "local"
+
+
+def snake(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "snakemake", "-s", str(SNAKEFILE), "--profile", str(PROFILE)]
+    return subprocess.run([*cmd, *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+
+
+def job_counts(text: str) -> dict[str, int]:
+    """Snakemake's 'Job stats' table -> rule: count."""
+    out = {}
+    for m in re.finditer(r"^(\w+)\s+(\d+)$", text, re.MULTILINE):
+        if m.group(1) != "total":
+            out[m.group(1)] = int(m.group(2))
+    return out
+
+
+# ---------------------------------------------------------------------------- registry
+def test_registry_entries_are_complete_and_consistent():
+    labels = list(M.REGISTRY)
+    assert len(labels) == len(set(labels))
+    assert [m.label for m in M.in_table("I")] == [
+        "nominal",
+        "global2x",
+        "global4x",
+        "demospeedup",
+        "speedaug",
+        "autospeed",
+        "egospeedup",
+    ]  # fmt: skip  (the paper's Table I order)
+    assert [m.label for m in M.in_table("II")] == ["ego_global", "ego_m5", "ego_m10", "ego_median"]
+    for m in M.REGISTRY.values():
+        assert m.table in M.TABLES and m.name and m.summary
+        if m.data == "retimed":
+            assert m.retime, m.label
+            assert (m.tempo_table is not None) == ("{tempo}" in m.retime), m.label
+        else:
+            assert not m.retime
+            assert m.data == "robot" or M.REGISTRY[m.data].data == "retimed", m.label
+        if m.tempo_table is not None:
+            assert m.tempo_table in M.TEMPO_TABLES
+        if m.table == "beyond":
+            assert m.base in M.REGISTRY, m.label  # a variant names what it changes
+    assert M.REFERENCE == "nominal" and M.OURS == "egospeedup"
+    assert M.get("speedaug").speed_aug == (1.0, 3.0)
+    assert M.get("autospeed").tempo_source == "autospeed"
+    assert M.get("nominal").tempo_source == "none"
+    assert M.get("egospeedup_obs").data_label() == "egospeedup"
+
+
+def test_report_reads_its_rows_from_the_registry():
+    from egospeedup.eval.report import ABLATIONS, BEYOND, METHOD_NAMES
+
+    assert list(METHOD_NAMES) == [m.label for m in M.in_table("I")]
+    assert [label for label, _ in ABLATIONS] == [m.label for m in M.in_table("II")]
+    assert list(BEYOND) == [m.label for m in M.in_table("beyond")]
+
+
+def test_no_method_label_is_spelled_out_in_the_library_outside_the_registry():
+    """The labels that are not also words of the code (the package name, a config
+    field): none appears as a string anywhere in egospeedup/ but methods.py and a
+    method's own module (retime.py writes the file contract's ``retime_method`` values,
+    egospeedup / global / demospeedup; demospeedup.py is DemoSpeedup's)."""
+    distinct = [m.label for m in M.REGISTRY.values() if m.label not in ("egospeedup", "autospeed")]
+    pattern = re.compile("|".join(rf"[\"']{re.escape(x)}[\"']" for x in distinct))
+    for path in (ROOT / "egospeedup").rglob("*.py"):
+        if path.name in ("methods.py", "retime.py", "demospeedup.py"):
+            continue
+        hits = pattern.findall(path.read_text(encoding="utf-8"))
+        assert not hits, f"{path.relative_to(ROOT)} spells out {hits}"
+
+
+def test_methods_command(cli):
+    rc, out, err = cli("methods")
+    assert rc == 0, err
+    for label in M.REGISTRY:
+        assert re.search(rf"^{label}\s", out, re.MULTILINE), label
+    rc, out, _ = cli("methods", "--table", "II")
+    assert rc == 0 and "ego_median" in out and "global2x" not in out
+    rc, out, _ = cli("methods", "ego_ramp")
+    assert rc == 0 and "retime --tempo tempo.csv --ramp 10" in out and "egospeedup" in out
+    rc, _, err = cli("methods", "nope")
+    assert rc == 2 and "unknown method 'nope'; expected one of nominal" in err
+    assert M.select(["obs", "nominal", "egospeedup_obs"])[:2] == ["egospeedup_obs", "global2x_obs"]
+    assert "nominal" in M.select(["obs", "nominal"])
+    rc, _, err = cli("methods", "--table", "III")
+    assert rc == 2 and "expected one of I, II, beyond" in err
+
+
+# ---------------------------------------------------------------------------- workflow
+def test_tracked_evaluations_leave_nothing_to_train():
+    """A fresh clone holds the paper's eval.json files: nothing behind them is needed."""
+    r = snake("--dry-run", "--quiet", "rules", "--config", "methods=[paper]")
+    assert r.returncode == 0, r.stderr + r.stdout
+    counts = job_counts(r.stdout + r.stderr)
+    assert not {"train", "evaluate", "retime", "tempo", "proxy", "labels"} & set(counts), counts
+    # the default adds the table beside Table I: only its methods not evaluated are trained
+    r = snake("--dry-run", "--quiet", "rules")
+    assert r.returncode == 0, r.stderr + r.stdout
+    todo = [
+        (t, m)
+        for t in ("block", "rope")
+        for m in M.GROUPS["obs"]
+        if not (ROOT / "runs" / "paper" / t / "eval" / m / "eval.json").is_file()
+    ]
+    assert job_counts(r.stdout + r.stderr).get("evaluate", 0) == len(todo)
+
+
+def test_the_full_plan_comes_from_the_registry(tmp_path):
+    r = snake(
+        "--dry-run", "--quiet", "rules",
+        "--config", f"out={tmp_path / 'runs'}", "methods=[paper,beyond]",
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr + r.stdout
+    counts = job_counts(r.stdout + r.stderr)
+    every = list(M.REGISTRY.values())
+    retimed = [m for m in every if m.data == "retimed"]
+    tables = {m.tempo_table for m in every if m.tempo_table}
+    assert counts["train"] == len(every) * 2 * 2  # methods x seeds x tasks
+    assert counts["evaluate"] == len(every) * 2
+    assert counts["retime"] == len(retimed) * 2
+    assert counts["tempo"] == len(tables) * 2
+    assert counts["proxy"] == counts["labels"] == 2
+    assert counts["report"] == 1
+
+
+def test_an_unknown_method_in_the_config_is_one_line(tmp_path):
+    r = snake("--dry-run", "--config", f"out={tmp_path}", "methods=[nominal,nope]")
+    assert r.returncode != 0
+    assert "unknown method 'nope'; expected a group (paper, obs, beyond)" in r.stdout + r.stderr
+
+
+def test_an_interrupted_training_resumes_from_its_checkpoint(tmp_path, cli):
+    import csv
+
+    from egospeedup.policy.checkpoint import checkpoint_step
+    from egospeedup.policy.config import TrainConfig
+    from egospeedup.policy.train import train
+    from egospeedup.synthetic import make_robot_file
+
+    data, out = tmp_path / "data", tmp_path / "runs"
+    (data / "block").mkdir(parents=True)
+    make_robot_file(data / "block" / "robot.h5", episodes=4, seed=1)
+    (out / "block").mkdir(parents=True)
+    assert cli("retime", data / "block" / "robot.h5", "--factor", 1, "-o", out / "block" / "nominal.h5")[0] == 0  # fmt: skip
+    run = out / "block" / "policies" / "nominal" / "seed0"
+    cfg = TrainConfig(steps=8, device="cpu", threads=1, checkpoint_every=4, log_every=2)
+    r = train(out / "block" / "nominal.h5", run, cfg, stop_after=4)  # as if killed at step 4+
+    assert r.step == 4 and checkpoint_step(run / "checkpoint.pt") == 4
+    log = run / "train_log.csv"
+    rows = list(csv.reader(log.open()))
+    rows[1][1] = "9.999999"  # a mark in the rows before the interruption
+    with log.open("w", newline="") as fh:
+        csv.writer(fh, lineterminator="\n").writerows(rows)
+    target = str(run / "loss.png")
+    r = snake(
+        target, "--config", f"out={out}", f"data={data}", "tasks=[block]", "steps={block: 8}",
+        "seeds=[0]", "methods=[nominal]",
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr + r.stdout
+    assert checkpoint_step(run / "checkpoint.pt") == 8
+    kept = list(csv.reader(log.open()))
+    assert kept[1][1] == "9.999999"  # resumed: the rows up to step 4 are the old ones
+    assert [int(x[0]) for x in kept[1:]] == [2, 4, 8]  # (the CLI logs every 100 steps)
+    again = snake(target, "--dry-run", "--config", f"out={out}", f"data={data}", "tasks=[block]",
+                  "steps={block: 8}", "seeds=[0]", "methods=[nominal]")  # fmt: skip
+    assert "Nothing to be done" in again.stdout + again.stderr
+
+
+@pytest.mark.slow
+def test_paper_smoke_runs_the_whole_workflow_and_a_second_run_does_nothing(tmp_path):
+    r = subprocess.run(
+        ["make", "paper-smoke", f"SMOKE={tmp_path / 'smoke'}"],
+        capture_output=True, text=True, cwd=ROOT, timeout=1800,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert "second run has nothing to do" in r.stdout
+    assert (tmp_path / "smoke" / "runs" / "table1.md").is_file()
+    assert (tmp_path / "smoke" / "runs" / "table1_beyond.md").is_file()
