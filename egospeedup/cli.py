@@ -580,6 +580,7 @@ class ObsInterp(str, Enum):
 
 @app.command(cls=_Command)
 def train(
+    ctx: typer.Context,
     data: Annotated[
         list[Path],
         typer.Argument(
@@ -746,6 +747,11 @@ def train(
     if aug and auto:
         raise UsageError("--speed-aug and --autospeed are different methods; give one")
 
+    given = frozenset(  # the options on the command line (the source's name: no click import)
+        _TRAIN_FIELDS.get(name, name)
+        for name in ctx.params
+        if getattr(ctx.get_parameter_source(name), "name", "") == "COMMANDLINE"
+    )
     seeds = list(dict.fromkeys(seed or [0]))
     stems = [d.stem for d in data]
     if len(set(stems)) < len(stems):
@@ -776,7 +782,7 @@ def train(
                 speed_aug=aug,
                 autospeed=auto,
             )
-            specs.append(MemberSpec(d, run, cfg))
+            specs.append(MemberSpec(d, run, cfg, explicit=given))
     results = train_jobs(specs, jobs, resume=resume, progress=True)
     if results[0].interrupted:
         typer.echo(
@@ -796,6 +802,10 @@ def train(
         f"process{'' if n_proc == 1 else 'es'}: "
         f"{sum(r.samples_per_s for r in results):.0f} samples/s in all"
     )
+
+
+_TRAIN_FIELDS = {"consistency": "consistency_fraction"}
+"""`train` options whose TrainConfig field has another name (the rest share it)."""
 
 
 @app.command("eval", cls=_Command)

@@ -235,10 +235,11 @@ def test_rollout_observer_sees_every_step_and_changes_nothing(tiny_run):
         plain.steps,
     )
     assert {"gripper", "tcp_pos", "block_rel"} <= set(seen[0][1]) and len(seen[0][0]) == 7
-    # bench/grasp_trace.py's per-trial measurements run on the same trial
-    t = _grasp_trace().trace_trial(worker.policies[0][0], worker.env, spec)
-    assert t["success"] == plain.success and t["failure"] == plain.failure
-    assert set(t) == {"success", "failure", "flips", "close_h", "close_xy", "settle", "open_lift"}
+    # the grasp timing of every record is read-only too: the same with an observer or not
+    from egospeedup.eval.grasp import FIELDS
+
+    assert traced.grasp == plain.grasp
+    assert set(plain.grasp) == {"closed", "reopen", *FIELDS}
 
 
 def _grasp_trace():

@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from egospeedup.eval.report import load_evaluation, table1, table2
+from egospeedup.eval.report import table1, table2
+from egospeedup.eval.results import load_evaluation
 
 
 def _eval(path, task, methods, seed=0, run_dirs=None):
@@ -193,7 +194,7 @@ def test_report_tempo_figure_sources_and_tempo_data(tmp_path, cli, monkeypatch):
 
 
 def test_tempo_figure_draws_a_retimed_file(tmp_path):
-    from egospeedup.eval.report import plot_tempo_progress
+    from egospeedup.eval.figures import plot_tempo_progress
 
     f = _tempo_file(tmp_path / "t.h5", [[2.0] * 10, [4.0] * 20])
     out = plot_tempo_progress(tmp_path / "tempo.png", {"block": {"x": f, "aug": (1.0, 3.0)}})
@@ -282,7 +283,8 @@ def test_table2_marks_significant_changes(tmp_path):
 
 
 def test_figures_follow_the_tables_order():
-    from egospeedup.eval.report import ABLATIONS, METHOD_NAMES, in_order
+    from egospeedup.eval.report import ABLATIONS, METHOD_NAMES
+    from egospeedup.eval.results import in_order
 
     shown = {**METHOD_NAMES, **dict(ABLATIONS)}
     got = in_order(["ego_global", "mine", "egospeedup", "nominal", "other", "global4x"], shown)

@@ -192,3 +192,20 @@ def test_paper_smoke_runs_the_whole_workflow_and_a_second_run_does_nothing(tmp_p
     assert "second run has nothing to do" in r.stdout
     assert (tmp_path / "smoke" / "runs" / "table1.md").is_file()
     assert (tmp_path / "smoke" / "runs" / "table1_beyond.md").is_file()
+
+
+def test_train_resume_checks_the_options_given_not_their_defaults(tmp_path, cli):
+    """An option given on the command line counts as set even at its default value."""
+    from egospeedup.synthetic import make_robot_file
+
+    data = make_robot_file(tmp_path / "r.h5", episodes=3, seed=2)
+    run = tmp_path / "run"
+    common = ["--steps", "4", "--batch-size", "16", "--threads", "1", "--device", "cpu"]
+    rc, _, err = cli(
+        "train", data, "-o", run, "--obs-steps", "3", "--checkpoint-every", "2", *common
+    )
+    assert rc == 0, err
+    rc, _, err = cli("train", data, "-o", run, "--resume", "--obs-steps", "2", *common[:1], "6")
+    assert rc == 2 and "--resume cannot change --obs-steps" in err and "obs_steps=3" in err
+    rc, _, err = cli("train", data, "-o", run, "--resume", "--steps", "6", *common[2:])
+    assert rc == 0, err

@@ -4,7 +4,11 @@
 - :mod:`.runner`: the validated :class:`~.runner.EvalConfig`, run checks, the paired trial
   plan, the worker pool and the report files (``egospeedup eval``).
 - :mod:`.replay`: open-loop replay of a retimed file (``egospeedup eval --replay``).
-- :mod:`.stats`: trial statistics and paired t-tests (pure; no torch or mujoco).
-- :mod:`.report`: one table renderer, the evaluation table, Tables I and II, figures.
+- :mod:`.grasp`: the grasp timing of a trial (close height, speed, tracking, lift).
+- :mod:`.stats`: trial statistics, pairing and paired t-tests (pure; no torch or mujoco).
+- :mod:`.results`: finished evaluations loaded from eval.json and merged per task.
+- :mod:`.report`: one table renderer, the evaluation table, Tables I and II, the grasp
+  and paired tables, and ``egospeedup report``'s files.
+- :mod:`.figures`: the report's figures (failures by phase, tempo per method).
 - :mod:`.video`: MP4 rendering of trials.
 """

@@ -9,14 +9,26 @@ over trials paired by (configuration, training-seed index, sampling seed).
 
 from __future__ import annotations
 
-import json
 from collections.abc import Collection, Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 
 from egospeedup import methods as registry
-from egospeedup.errors import InputError, UsageError
-from egospeedup.eval.stats import pair_key, paired_tests
+from egospeedup.errors import UsageError
+from egospeedup.eval.figures import (
+    parse_tempo_data,
+    plot_failures_by_method,
+    plot_tempo_progress,
+    tempo_sources,
+)
+from egospeedup.eval.results import (
+    Evaluation,
+    by_task,
+    in_order,
+    load_evaluation,
+    method_labels,
+    success_stats,
+)
+from egospeedup.eval.stats import paired_tests
 
 ALPHA = 0.05
 """Significance level of the marks in every table."""
@@ -93,141 +105,6 @@ def eval_table(
 
 
 # ----------------------------------------------------------------------------- eval.json
-@dataclass(frozen=True)
-class Evaluation:
-    """A finished evaluation read back from its ``eval.json``."""
-
-    path: Path
-    task: str
-    labels: list[str]
-    trials: list[dict]
-    failure_kinds: list[str]
-    sources: tuple[Path, ...] = ()
-    """Every eval.json merged into this one (just ``path`` when read from one file)."""
-    run_dirs: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
-    """The run folders each label was evaluated from (as ``eval`` recorded them)."""
-    checkpoints: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
-    """The SHA-256 of each label's checkpoints (eval's provenance), where recorded: which
-    policies were evaluated, whatever folder or working directory named them."""
-
-    def of(self, label: str) -> list[dict]:
-        return [t for t in self.trials if t["run"] == label]
-
-
-def load_evaluation(path: str | Path) -> Evaluation:
-    """Read an ``eval.json`` (or the folder holding one).
-
-    Raises:
-        InputError: no such file, not JSON, or missing the keys eval writes.
-    """
-    path = Path(path)
-    if path.is_dir():
-        path = path / "eval.json"
-    if not path.is_file():
-        raise InputError(path, "", "no such file; expected an eval.json from `egospeedup eval`")
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-        task = d["provenance"]["config"]["task"]
-        labels = [r["label"] for r in d["runs"]]
-        kinds = list(d["runs"][0]["failures"])
-        trials = d["trials"]
-        for t in trials:
-            for k in ("run", "config", "member", "seed", "success", "time", "failure"):
-                t[k]
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(path, "", f"not a JSON file ({exc})") from None
-    except (KeyError, IndexError, TypeError) as exc:
-        raise InputError(
-            path, "", f"not an eval.json from `egospeedup eval` (missing {exc})"
-        ) from None
-    if d.get("replay"):
-        raise InputError(path, "", "is an open-loop replay report; expected a closed-loop eval")
-    run_dirs = {r["label"]: tuple(r.get("run_dirs", ())) for r in d["runs"]}
-    inputs = d["provenance"].get("inputs") or {}
-    checkpoints = {
-        m: tuple(str(r.get("checkpoint_sha256")) for r in inputs[m]["runs"])
-        for m in labels
-        if isinstance(inputs.get(m), dict) and inputs[m].get("runs")
-    }
-    return Evaluation(path, task, labels, trials, kinds, (path,), run_dirs, checkpoints)
-
-
-def _same_policies(a: Evaluation, b: Evaluation, label: str) -> bool:
-    """Whether ``label`` names the same policies in both: the same checkpoints where both
-    recorded them, else the same run folders."""
-    if label in a.checkpoints and label in b.checkpoints:
-        return a.checkpoints[label] == b.checkpoints[label]
-    return a.run_dirs.get(label, ()) == b.run_dirs.get(label, ())
-
-
-def _stats(trials: list[dict]) -> dict:
-    times = sorted(t["time"] for t in trials if t["success"])
-    n, k = len(trials), sum(bool(t["success"]) for t in trials)
-    mid = len(times) // 2
-    med = (
-        None if not times else (times[mid] if len(times) % 2 else (times[mid - 1] + times[mid]) / 2)
-    )
-    return {
-        "trials": n,
-        "successes": k,
-        "mean": sum(times) / len(times) if times else None,
-        "median": med,
-    }
-
-
-def _by_task(evals: list[Evaluation]) -> dict[str, Evaluation]:
-    """One evaluation per task; several of one task are merged, as trials are
-    reproducible per (configuration, training seed, sampling seed): one file per method,
-    or one method's runs evaluated again on other trials (e.g. ``eval --seeds 1``), whose
-    trials are pooled with the first ones.
-
-    Raises:
-        UsageError: one label evaluated from different policies (checkpoints, or run
-            folders where no checkpoint hash is recorded), or twice on the same
-            (configuration, training seed, sampling seed).
-    """
-    out: dict[str, Evaluation] = {}
-    for e in evals:
-        if e.task not in out:
-            out[e.task] = e
-            continue
-        have = out[e.task]
-        merged = ", ".join(str(p) for p in have.sources or (have.path,))
-        for m in (m for m in e.labels if m in have.labels):
-            if not _same_policies(have, e, m):
-                raise UsageError(
-                    f"{e.path} and {merged} evaluate {m!r} on {e.task} from different "
-                    f"runs ({', '.join(e.run_dirs.get(m, ()))} and "
-                    f"{', '.join(have.run_dirs.get(m, ()))}); one label must be one method "
-                    "(compared by checkpoint hash where eval recorded it)"
-                )
-            if {pair_key(t) for t in e.of(m)} & {pair_key(t) for t in have.of(m)}:
-                raise UsageError(
-                    f"{e.path} and {merged} both evaluate {m!r} on {e.task} on the same "
-                    "trials (configuration, training seed, sampling seed); give each method "
-                    "once per task and trial"
-                )
-        out[e.task] = Evaluation(
-            have.path,
-            e.task,
-            have.labels + [m for m in e.labels if m not in have.labels],
-            have.trials + e.trials,
-            have.failure_kinds,
-            have.sources + e.sources,
-            {**e.run_dirs, **have.run_dirs},
-            {**e.checkpoints, **have.checkpoints},
-        )
-    return out
-
-
-def _methods(evals: dict[str, Evaluation]) -> list[str]:
-    """Methods in the order of the first evaluation, then any others."""
-    seen: list[str] = []
-    for e in evals.values():
-        seen += [m for m in e.labels if m not in seen]
-    return seen
-
-
 # ----------------------------------------------------------------------------- Table I
 def table1(
     evals: list[Evaluation],
@@ -250,14 +127,14 @@ def table1(
     row name of a label (e.g. :data:`METHOD_NAMES`; rows then follow its order, other
     labels after); labels in ``exclude`` (Table II's ablations) get no row.
     """
-    by = _by_task(evals)
+    by = by_task(evals)
     tasks = list(by)
-    methods = [m for m in _methods(by) if m not in exclude or m in (nominal, ours)]
+    methods = [m for m in method_labels(by) if m not in exclude or m in (nominal, ours)]
     if names:
         order = list(names)
         methods.sort(key=lambda m: order.index(m) if m in order else len(order))
     name = (lambda m: names.get(m, m)) if names else (lambda m: m)
-    stats = {(m, k): _stats(by[k].of(m)) for m in methods for k in tasks}
+    stats = {(m, k): success_stats(by[k].of(m)) for m in methods for k in tasks}
     star = "\\*" if markdown else "*"
 
     def rate(s: dict) -> float:
@@ -368,7 +245,7 @@ def table2(
     ablation differs significantly from ``ours`` (two-sided paired t-test over the trials
     of every task, p < alpha): on success (Succ.) or on the time of the trials both
     succeeded (Time)."""
-    by = _by_task(evals)
+    by = by_task(evals)
     tasks = list(by)
     star = "\\*" if markdown else "*"
 
@@ -376,7 +253,7 @@ def table2(
         return [t for k in tasks for t in _task_tag(by[k].of(m), k)]
 
     def pooled(m: str) -> tuple[float | None, float | None]:
-        ss = [_stats(by[k].of(m)) for k in tasks]
+        ss = [success_stats(by[k].of(m)) for k in tasks]
         n = sum(s["trials"] for s in ss)
         if not all(s["trials"] for s in ss):  # pooled only over every task
             return None, None
@@ -415,105 +292,6 @@ def table2(
 
 
 # ----------------------------------------------------------------------------- figures
-def in_order(labels: Sequence[str], names: dict[str, str]) -> list[str]:
-    """``labels`` in the order of ``names``' keys (the tables' order), others after them
-    in their own order."""
-    order = list(names)
-    return sorted(labels, key=lambda m: order.index(m) if m in order else len(order))
-
-
-def plot_failures_by_method(
-    path: str | Path, evals: list[Evaluation], names: dict[str, str] | None = None
-) -> Path:
-    """Failures by phase per method, one panel per task (the paper's Fig. 4). ``names``:
-    label -> the name on the axis; the bars follow its order, other labels after them."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from egospeedup.plots import save_figure
-
-    by = _by_task(evals)
-    fig, axes = plt.subplots(1, len(by), figsize=(5.5 * len(by), 4.2), squeeze=False)
-    for ax, (task, e) in zip(axes[0], by.items()):
-        names = names or {}
-        methods = in_order(e.labels, names)
-        bottom = np.zeros(len(methods))
-        n = max(len(e.of(m)) for m in methods)
-        for kind in e.failure_kinds:
-            vals = np.array([sum(t["failure"] == kind for t in e.of(m)) for m in methods], float)
-            ax.bar(range(len(methods)), vals, bottom=bottom, label=kind.replace("_", " "))
-            bottom += vals
-        for i, tot in enumerate(bottom):
-            ax.text(i, tot + 0.01 * n, f"{int(tot)}", ha="center", va="bottom", fontsize=8)
-        ax.set_ylim(0, n * 1.05)
-        ax.set_ylabel(f"failed trials (of {n})")
-        ax.set_title(f"{task}: failures by phase")
-        ax.set_xticks(
-            range(len(methods)), [names.get(m, m) for m in methods], rotation=30, ha="right"
-        )
-        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
-    fig.tight_layout()
-    return save_figure(fig, path, dpi=110)
-
-
-def plot_tempo_progress(
-    path: str | Path,
-    files: dict[str, dict[str, Path]],
-    bins: int = 50,
-    thin: Collection[str] = (),
-) -> Path:
-    """Each method's tempo over normalised demonstration progress, one panel per task (the
-    paper's tempo comparison): the per-step ``tempo`` of its retimed file, averaged over
-    episodes on ``bins`` progress bins. ``files``: task -> {method: retimed file}; a method
-    whose entry is a ``(lo, hi)`` tuple (SpeedAug's per-sample draw) is drawn as a band.
-    A method has one colour in every panel; those in ``thin`` (the ablations) are drawn
-    dashed and thinner."""
-    import h5py
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from egospeedup.plots import save_figure
-
-    fig, axes = plt.subplots(1, len(files), figsize=(7.0 * len(files), 3.8), squeeze=False)
-    centers = (np.arange(bins) + 0.5) / bins
-    every = list(dict.fromkeys(m for methods in files.values() for m in methods))
-    cmap = plt.get_cmap("tab10" if len(every) <= 10 else "tab20")
-    colour = {m: cmap(i % cmap.N) for i, m in enumerate(every)}
-    for ax, (task, methods) in zip(axes[0], files.items()):
-        for m, src in methods.items():
-            if isinstance(src, tuple):
-                ax.axhspan(
-                    src[0], src[1], alpha=0.12, color="grey", label=f"{m} (U[{src[0]}, {src[1]}])"
-                )
-                continue
-            acc, cnt = np.zeros(bins), np.zeros(bins)
-            with h5py.File(src, "r") as f:
-                for g in f["data"].values():
-                    if "tempo" not in g:
-                        continue
-                    v = g["tempo"][()]
-                    b = np.minimum(
-                        (np.arange(len(v)) / max(len(v), 1) * bins).astype(int), bins - 1
-                    )
-                    np.add.at(acc, b, v)
-                    np.add.at(cnt, b, 1)
-            if cnt.any():
-                style = dict(lw=1.1, ls="--") if m in thin else dict(lw=1.8)
-                ax.plot(centers, acc / np.maximum(cnt, 1), color=colour[m], label=m, **style)
-        ax.axhline(1.0, color="black", lw=0.7, ls="--")
-        ax.set_xlabel("normalised demonstration progress")
-        ax.set_ylabel("tempo v (mean over episodes)")
-        ax.set_title(f"{task}: tempo per method")
-        if ax.get_legend_handles_labels()[0]:  # beside the axes: no curve hidden under it
-            ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    fig.tight_layout()
-    return save_figure(fig, path, dpi=110)
 
 
 # ----------------------------------------------------------------------------- the report
@@ -523,120 +301,6 @@ ABLATIONS = tuple((m.label, m.name) for m in registry.in_table("II"))
 """Table II's rows (label, the paper's description), from the registry."""
 BEYOND = {m.label: m.name for m in registry.in_table("beyond")}
 """The variants beyond the paper (label -> name): reported beside the paper's tables."""
-
-
-def tempo_sources(e: Evaluation) -> dict[str, Path | tuple[float, float]]:
-    """Each method's training data, found through its runs' config.json: a retimed file
-    (its ``tempo``), SpeedAug's range, or AutoSpeed's ratio-head tempo
-    (:data:`egospeedup.policy.checkpoint.RATIO_TEMPO`, written when its training ends);
-    methods trained on a plain file are left out (tempo 1, the dashed line)."""
-    import h5py
-
-    from egospeedup.policy.checkpoint import RATIO_TEMPO
-
-    d = json.loads(e.path.read_text(encoding="utf-8"))
-    out: dict[str, Path | tuple[float, float]] = {}
-    for label in e.labels:  # a registered method's drawn range needs no run at hand
-        m = registry.REGISTRY.get(label)
-        if m is not None and m.speed_aug is not None:
-            out[label] = m.speed_aug
-    for label, rec in d["provenance"].get("inputs", {}).items():
-        runs = rec.get("runs") or []
-        if not runs:
-            continue
-        cfg_path = Path(runs[0]["run_dir"]) / "config.json"
-        try:
-            cfg = json.loads(cfg_path.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError):
-            continue
-        aug = cfg.get("train", {}).get("speed_aug")
-        if aug:
-            out[label] = (float(aug[0]), float(aug[1]))
-            continue
-        if cfg.get("train", {}).get("autospeed"):
-            if (cfg_path.parent / RATIO_TEMPO).is_file():
-                out[label] = cfg_path.parent / RATIO_TEMPO
-            continue
-        data = Path(cfg.get("data", {}).get("path", ""))
-        try:
-            with h5py.File(data, "r") as f:
-                if "retime_method" in f["data"].attrs:
-                    out[label] = data
-        except (OSError, KeyError):
-            continue
-    return out
-
-
-def parse_tempo_data(
-    specs: Sequence[str], evals: Sequence[Evaluation]
-) -> dict[str, dict[str, Path | tuple[float, float]]]:
-    """``report --tempo-data`` entries, ``[TASK:]LABEL=SOURCE``, checked against the
-    evaluations: task -> {label: source}. SOURCE is a file with ``/data/<demo>/tempo``
-    (a retimed file, or an AutoSpeed run's ``ratio_tempo.h5``) or a SpeedAug range
-    ``LO:HI``. They name the tempo of methods whose runs' config.json is not at hand (runs
-    trained on another machine) and take precedence over :func:`tempo_sources`; TASK may
-    be left out when the evaluations cover one task.
-
-    Raises:
-        UsageError: a malformed entry, an unknown task or label (naming the valid ones).
-        InputError: a file that is missing or holds no per-step tempo.
-    """
-    import re
-
-    import h5py
-
-    by = _by_task(list(evals))
-    out: dict[str, dict[str, Path | tuple[float, float]]] = {}
-    for spec in specs:
-        key, sep, value = spec.partition("=")
-        task, _, label = key.rpartition(":")
-        if not sep or not label or not value:
-            raise UsageError(
-                f"--tempo-data {spec!r}: expected [TASK:]LABEL=FILE.h5 or [TASK:]LABEL=LO:HI, "
-                "e.g. rope:egospeedup=runs/paper/rope/egospeedup.h5"
-            )
-        if not task:
-            if len(by) != 1:
-                raise UsageError(
-                    f"--tempo-data {spec!r}: the evaluations cover {len(by)} tasks "
-                    f"({', '.join(by)}); name one as TASK:{label}=..."
-                )
-            task = next(iter(by))
-        if task not in by:
-            raise UsageError(
-                f"--tempo-data {spec!r}: no evaluation of task {task!r}; "
-                f"expected one of {', '.join(by)}"
-            )
-        if label not in by[task].labels:
-            raise UsageError(
-                f"--tempo-data {spec!r}: {task} has no method {label!r}; "
-                f"expected one of {', '.join(by[task].labels)}"
-            )
-        if re.fullmatch(r"[0-9.]+:[0-9.]+", value):
-            from egospeedup.policy.config import parse_tempo_range
-
-            lo, hi = parse_tempo_range(value, "--tempo-data")
-            out.setdefault(task, {})[label] = (lo, hi)
-            continue
-        path = Path(value)
-        try:
-            with h5py.File(path, "r") as f:
-                data = f.get("data")
-                ok = isinstance(data, h5py.Group) and any(
-                    isinstance(g, h5py.Group) and "tempo" in g for g in data.values()
-                )
-        except OSError as exc:
-            reason = "no such file" if not path.exists() else f"not an HDF5 file ({exc})"
-            raise InputError(path, "", f"{reason}; expected a retimed file for {spec!r}") from None
-        if not ok:
-            raise InputError(
-                path,
-                "",
-                f"no /data/<demo>/tempo (given as {task}:{label}); expected a retimed file "
-                "or an AutoSpeed run's ratio_tempo.h5",
-            )
-        out.setdefault(task, {})[label] = path
-    return out
 
 
 GRASP_HEADER = (
@@ -705,7 +369,7 @@ def grasp_table(evals: Sequence[Evaluation], names: Mapping[str, str] | None = N
     names = names or {}
     parts = [
         grasp_markdown(task, in_order(e.labels, names), e.trials, names)
-        for task, e in _by_task(list(evals)).items()
+        for task, e in by_task(list(evals)).items()
     ]
     parts = [p for p in parts if p]
     return "\n".join(parts) if parts else None
@@ -733,7 +397,7 @@ def against_table(
 
     names = names or {}
     parts = []
-    for task, e in _by_task(list(evals)).items():
+    for task, e in by_task(list(evals)).items():
         if reference not in e.labels:
             raise UsageError(
                 f"--against {reference}: {task} has no such method; expected one of "
@@ -744,7 +408,7 @@ def against_table(
         rows = []
         for m in in_order(e.labels, names):
             mine = e.of(m)
-            st = _stats(mine)
+            st = success_stats(mine)
             seeds = "+".join(
                 str(sum(t["success"] for t in mine if t["member"] == k)) for k in members
             )
@@ -810,7 +474,7 @@ def write_report(
     from egospeedup.atomic import atomic_output
 
     evals = [load_evaluation(p) for p in eval_paths]
-    by = _by_task(evals)
+    by = by_task(evals)
     given = parse_tempo_data(tempo_data, evals)
     against_text = (  # checked before anything is written
         None if against is None else against_table(evals, against, registry.names(), alpha=alpha)

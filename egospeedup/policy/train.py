@@ -133,11 +133,16 @@ class TrainResult:
 
 @dataclass(frozen=True)
 class MemberSpec:
-    """One policy of a training process: its data, run directory and config (own seed)."""
+    """One policy of a training process: its data, run directory and config (own seed).
+
+    ``explicit``: the config fields the caller set (the CLI passes the options given on
+    the command line); on ``--resume`` only those are checked against the saved run. None
+    (a library call): every field that differs from the default counts as set."""
 
     data_path: Path
     run_dir: Path
     cfg: TrainConfig
+    explicit: frozenset[str] | None = None
 
 
 class _Tensors:
@@ -451,7 +456,10 @@ def _check_specs(specs: list[MemberSpec], resume: bool) -> list[MemberSpec]:
 
 
 def _explicit(spec: MemberSpec, field: str) -> bool:
-    """Whether ``field`` of a resumed member was set by the caller (not left at its default)."""
+    """Whether ``field`` of a resumed member was set by the caller: named in
+    ``spec.explicit``, or, for a library call without it, not left at its default."""
+    if spec.explicit is not None:
+        return field in spec.explicit
     return getattr(spec.cfg, field) != getattr(TrainConfig(), field)
 
 

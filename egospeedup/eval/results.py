@@ -1,0 +1,159 @@
+"""Finished evaluations read back from eval.json, and merged per task.
+
+The one place that loads and merges ``eval.json`` files: :func:`load_evaluation` reads
+one, :func:`by_task` merges several of one task (one file per method, or one method's
+runs evaluated again on other trials), refusing one label evaluated from different
+policies or on the same trials twice. Pure Python over the records; no simulation.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from egospeedup.errors import InputError, UsageError
+from egospeedup.eval.stats import pair_key
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """A finished evaluation read back from its ``eval.json``."""
+
+    path: Path
+    task: str
+    labels: list[str]
+    trials: list[dict]
+    failure_kinds: list[str]
+    sources: tuple[Path, ...] = ()
+    """Every eval.json merged into this one (just ``path`` when read from one file)."""
+    run_dirs: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    """The run folders each label was evaluated from (as ``eval`` recorded them)."""
+    checkpoints: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    """The SHA-256 of each label's checkpoints (eval's provenance), where recorded: which
+    policies were evaluated, whatever folder or working directory named them."""
+
+    def of(self, label: str) -> list[dict]:
+        return [t for t in self.trials if t["run"] == label]
+
+
+def load_evaluation(path: str | Path) -> Evaluation:
+    """Read an ``eval.json`` (or the folder holding one).
+
+    Raises:
+        InputError: no such file, not JSON, or missing the keys eval writes.
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / "eval.json"
+    if not path.is_file():
+        raise InputError(path, "", "no such file; expected an eval.json from `egospeedup eval`")
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+        task = d["provenance"]["config"]["task"]
+        labels = [r["label"] for r in d["runs"]]
+        kinds = list(d["runs"][0]["failures"])
+        trials = d["trials"]
+        for t in trials:
+            for k in ("run", "config", "member", "seed", "success", "time", "failure"):
+                t[k]
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(path, "", f"not a JSON file ({exc})") from None
+    except (KeyError, IndexError, TypeError) as exc:
+        raise InputError(
+            path, "", f"not an eval.json from `egospeedup eval` (missing {exc})"
+        ) from None
+    if d.get("replay"):
+        raise InputError(path, "", "is an open-loop replay report; expected a closed-loop eval")
+    run_dirs = {r["label"]: tuple(r.get("run_dirs", ())) for r in d["runs"]}
+    inputs = d["provenance"].get("inputs") or {}
+    checkpoints = {
+        m: tuple(str(r.get("checkpoint_sha256")) for r in inputs[m]["runs"])
+        for m in labels
+        if isinstance(inputs.get(m), dict) and inputs[m].get("runs")
+    }
+    return Evaluation(path, task, labels, trials, kinds, (path,), run_dirs, checkpoints)
+
+
+def same_policies(a: Evaluation, b: Evaluation, label: str) -> bool:
+    """Whether ``label`` names the same policies in both: the same checkpoints where both
+    recorded them, else the same run folders."""
+    if label in a.checkpoints and label in b.checkpoints:
+        return a.checkpoints[label] == b.checkpoints[label]
+    return a.run_dirs.get(label, ()) == b.run_dirs.get(label, ())
+
+
+def success_stats(trials: list[dict]) -> dict:
+    times = sorted(t["time"] for t in trials if t["success"])
+    n, k = len(trials), sum(bool(t["success"]) for t in trials)
+    mid = len(times) // 2
+    med = (
+        None if not times else (times[mid] if len(times) % 2 else (times[mid - 1] + times[mid]) / 2)
+    )
+    return {
+        "trials": n,
+        "successes": k,
+        "mean": sum(times) / len(times) if times else None,
+        "median": med,
+    }
+
+
+def by_task(evals: list[Evaluation]) -> dict[str, Evaluation]:
+    """One evaluation per task; several of one task are merged, as trials are
+    reproducible per (configuration, training seed, sampling seed): one file per method,
+    or one method's runs evaluated again on other trials (e.g. ``eval --seeds 1``), whose
+    trials are pooled with the first ones.
+
+    Raises:
+        UsageError: one label evaluated from different policies (checkpoints, or run
+            folders where no checkpoint hash is recorded), or twice on the same
+            (configuration, training seed, sampling seed).
+    """
+    out: dict[str, Evaluation] = {}
+    for e in evals:
+        if e.task not in out:
+            out[e.task] = e
+            continue
+        have = out[e.task]
+        merged = ", ".join(str(p) for p in have.sources or (have.path,))
+        for m in (m for m in e.labels if m in have.labels):
+            if not same_policies(have, e, m):
+                raise UsageError(
+                    f"{e.path} and {merged} evaluate {m!r} on {e.task} from different "
+                    f"runs ({', '.join(e.run_dirs.get(m, ()))} and "
+                    f"{', '.join(have.run_dirs.get(m, ()))}); one label must be one method "
+                    "(compared by checkpoint hash where eval recorded it)"
+                )
+            if {pair_key(t) for t in e.of(m)} & {pair_key(t) for t in have.of(m)}:
+                raise UsageError(
+                    f"{e.path} and {merged} both evaluate {m!r} on {e.task} on the same "
+                    "trials (configuration, training seed, sampling seed); give each method "
+                    "once per task and trial"
+                )
+        out[e.task] = Evaluation(
+            have.path,
+            e.task,
+            have.labels + [m for m in e.labels if m not in have.labels],
+            have.trials + e.trials,
+            have.failure_kinds,
+            have.sources + e.sources,
+            {**e.run_dirs, **have.run_dirs},
+            {**e.checkpoints, **have.checkpoints},
+        )
+    return out
+
+
+def method_labels(evals: dict[str, Evaluation]) -> list[str]:
+    """Methods in the order of the first evaluation, then any others."""
+    seen: list[str] = []
+    for e in evals.values():
+        seen += [m for m in e.labels if m not in seen]
+    return seen
+
+
+def in_order(labels: Sequence[str], names: dict[str, str]) -> list[str]:
+    """``labels`` in the order of ``names``' keys (the tables' order), others after them
+    in their own order."""
+    order = list(names)
+    return sorted(labels, key=lambda m: order.index(m) if m in order else len(order))
