@@ -1172,7 +1172,13 @@ def report(
     from egospeedup.eval.report import write_report
 
     written = write_report(
-        evals, output, nominal=nominal, ours=ours, tempo_data=tempo_data or [], against=against
+        evals,
+        output,
+        nominal=nominal,
+        ours=ours,
+        tempo_data=tempo_data or [],
+        against=against,
+        warn=lambda line: typer.echo(f"warning: {line}", err=True),
     )
     for p in written:
         typer.echo(f"wrote {p}")

@@ -465,12 +465,14 @@ def write_report(
     alpha: float = ALPHA,
     tempo_data: Sequence[str] = (),
     against: str | None = None,
+    warn=None,
 ) -> list[Path]:
     """table1.md, table2.md, grasp.md (where trials carry grasp timing), tempo.png and
     failures.png in ``out_dir`` (and against_<LABEL>.md with ``against``,
     :func:`against_table`) from eval.json files
     (one per task). ``tempo_data``: :func:`parse_tempo_data` entries for the tempo figure,
-    checked before anything is written. Returns the paths written."""
+    checked before anything is written. ``warn``, when given, is called with one line for
+    each figure or curve left out and why. Returns the paths written."""
     from egospeedup.atomic import atomic_output
 
     evals = [load_evaluation(p) for p in eval_paths]
@@ -539,4 +541,20 @@ def write_report(
     if any(sources.values()):
         thin = [name for _, name in ABLATIONS]
         written.append(plot_tempo_progress(out / "tempo.png", sources, thin=thin))
+    if warn is not None:  # say which methods the tempo figure leaves out, and why
+        for task, e in by.items():
+            left = [
+                m
+                for m in e.labels
+                if m not in found[task]
+                and registry.REGISTRY.get(m) is not None
+                and registry.REGISTRY[m].tempo_source != "none"
+            ]
+            if left:
+                warn(
+                    f"tempo.png leaves out {task}: {', '.join(left)}: their training data is "
+                    "not on this machine (name it with --tempo-data TASK:LABEL=FILE)"
+                )
+        if not any(sources.values()):
+            warn("no tempo.png: no evaluated method's training data is on this machine")
     return written
