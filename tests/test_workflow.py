@@ -108,7 +108,9 @@ def test_tracked_evaluations_leave_nothing_to_train():
     r = snake("--dry-run", "--quiet", "rules", "--config", "methods=[paper]")
     assert r.returncode == 0, r.stderr + r.stdout
     counts = job_counts(r.stdout + r.stderr)
-    assert not {"train", "evaluate", "proxy", "labels"} & set(counts), counts  # tempo, retime: the figure
+    assert not {"train", "evaluate", "proxy", "labels"} & set(counts), (
+        counts
+    )  # tempo, retime: the figure
     # the default adds the table beside Table I: only its methods not evaluated are trained
     r = snake("--dry-run", "--quiet", "rules")
     assert r.returncode == 0, r.stderr + r.stdout
