@@ -8,7 +8,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= out/demo
 
-.PHONY: install test test-slow lint format demo experiment paper paper-dry paper-smoke diagnosis docs example lerobot-example bench sweep data example-data clean
+.PHONY: install test test-slow lint format demo demo-train demo-policies experiment paper paper-dry paper-smoke diagnosis docs example lerobot-example bench sweep data example-data clean
 
 install: $(STAMP)
 
@@ -31,26 +31,48 @@ format: install
 	$(BIN)/ruff format egospeedup tests bench docs
 	$(BIN)/ruff check --fix egospeedup tests bench docs
 
-DEMO_STEPS ?= 3000
 DEMO_TRIALS ?= 20
+DEMO_SMOKE_STEPS ?= 200
 VIDEO ?= 0
+POLICIES := data/policies/block
 
-# The whole pipeline on the bundled Block data, with a small training budget: Nominal and
-# EgoSpeedUp trained side by side (one core each), then evaluated on the same paired trials.
+# The whole pipeline on the bundled Block data in a few minutes: tempo -> retime -> the
+# open-loop replay check -> closed-loop eval of the shipped seed-0 policies of Nominal,
+# EgoSpeedUp and EgoSpeedUp with tempo-spaced observations (data/policies/block, the very
+# policies whose trials runs/diag/block/eval tracks; the same trials come out) on 20 paired
+# trials -> the table; then a short smoke training that shows `train` working.
+# `make demo-train` trains the two policies itself instead (about 10 min).
 demo: install
 	@mkdir -p $(OUT)
 	@date +%s > $(OUT)/.t0
 	$(BIN)/egospeedup tempo data/block/robot.h5 data/block/human.csv -o $(OUT)/tempo.csv --plot $(OUT)/tempo.png
 	$(BIN)/egospeedup retime data/block/robot.h5 --tempo $(OUT)/tempo.csv -o $(OUT)/egospeedup.h5
-	$(BIN)/egospeedup retime data/block/robot.h5 --factor 1 -o $(OUT)/nominal.h5
-	$(BIN)/egospeedup eval --task block --replay $(OUT)/nominal.h5 --episodes 10 -o $(OUT)/replay_nominal
-	$(BIN)/egospeedup eval --task block --replay $(OUT)/egospeedup.h5 --episodes 10 -o $(OUT)/replay_egospeedup
-	rm -rf $(OUT)/runs
-	$(BIN)/egospeedup train $(OUT)/nominal.h5 -o $(OUT)/runs/nominal --steps $(DEMO_STEPS) --threads 1 & p1=$$!; \
-	$(BIN)/egospeedup train $(OUT)/egospeedup.h5 -o $(OUT)/runs/egospeedup --steps $(DEMO_STEPS) --threads 1 & p2=$$!; \
+	$(BIN)/egospeedup eval --task block --replay $(OUT)/egospeedup.h5 --episodes 10 --action-steps 8 -o $(OUT)/replay_egospeedup
+	$(BIN)/egospeedup eval $(POLICIES)/nominal $(POLICIES)/egospeedup $(POLICIES)/egospeedup_obs --task block --trials $(DEMO_TRIALS) --workers 2 -o $(OUT)/eval --video $(VIDEO)
+	rm -rf $(OUT)/smoke_run
+	@echo "smoke run: $(DEMO_SMOKE_STEPS) training steps to show train working (not a policy to evaluate)"
+	$(BIN)/egospeedup train $(OUT)/egospeedup.h5 -o $(OUT)/smoke_run --steps $(DEMO_SMOKE_STEPS) --threads 2
+	@cat $(OUT)/eval/table.md
+	@echo "demo outputs in $(OUT)/; $$(( $$(date +%s) - $$(cat $(OUT)/.t0) )) s. The 100-trial results: runs/diag/block/report/against_egospeedup.md, docs/results.md"
+
+DEMO_STEPS ?= 3000
+# The pipeline with its own training: Nominal and EgoSpeedUp trained side by side (one core
+# each) on a small budget, then evaluated on the same paired trials.
+demo-train: install
+	@mkdir -p $(OUT)/train
+	$(BIN)/egospeedup tempo data/block/robot.h5 data/block/human.csv -o $(OUT)/train/tempo.csv
+	$(BIN)/egospeedup retime data/block/robot.h5 --tempo $(OUT)/train/tempo.csv -o $(OUT)/train/egospeedup.h5
+	$(BIN)/egospeedup retime data/block/robot.h5 --factor 1 -o $(OUT)/train/nominal.h5
+	rm -rf $(OUT)/train/runs
+	$(BIN)/egospeedup train $(OUT)/train/nominal.h5 -o $(OUT)/train/runs/nominal --steps $(DEMO_STEPS) --threads 1 & p1=$$!; \
+	$(BIN)/egospeedup train $(OUT)/train/egospeedup.h5 -o $(OUT)/train/runs/egospeedup --steps $(DEMO_STEPS) --threads 1 & p2=$$!; \
 	wait $$p1 && wait $$p2
-	$(BIN)/egospeedup eval $(OUT)/runs/nominal $(OUT)/runs/egospeedup --task block --trials $(DEMO_TRIALS) --workers 2 -o $(OUT)/eval --video $(VIDEO)
-	@echo "demo outputs in $(OUT)/ (table: $(OUT)/eval/table.md); $$(( $$(date +%s) - $$(cat $(OUT)/.t0) )) s"
+	$(BIN)/egospeedup eval $(OUT)/train/runs/nominal $(OUT)/train/runs/egospeedup --task block --trials $(DEMO_TRIALS) --workers 2 -o $(OUT)/train/eval
+
+# The shipped demo policies (inference-only copies of the seed-0 runs of the diagnosis).
+demo-policies: install
+	$(PY) -c "from egospeedup.policy.checkpoint import export_policy as e; \
+	[e(f'runs/diag/block/policies/{m}/seed0', f'$(POLICIES)/{m}') for m in ('nominal', 'egospeedup', 'egospeedup_obs')]"
 
 TASK ?= block
 # Training steps (batch 256): the task's budget, defined once in

@@ -139,6 +139,7 @@ class Share(str, Enum):
 
 @app.command(cls=_Command)
 def tempo(
+    ctx: typer.Context,
     robot: RobotFile,
     human: Annotated[
         Path,
@@ -224,6 +225,11 @@ def tempo(
 
     if plot_episodes is not None and plot is None:
         raise UsageError("--plot-episodes applies only with --plot")
+    if time_base == TimeBase.steps and _given(ctx, "human_fps"):
+        raise UsageError(
+            "--human-fps applies only with --time-base seconds: the default compares recorded "
+            "steps, whatever the rates; add --time-base seconds to compare wall-clock time"
+        )
     inputs = [robot, human, robot_phases]
     check_output_path(output, inputs)
     check_output_path(output.with_name(output.name + ".json"), inputs)
@@ -747,11 +753,7 @@ def train(
     if aug and auto:
         raise UsageError("--speed-aug and --autospeed are different methods; give one")
 
-    given = frozenset(  # the options on the command line (the source's name: no click import)
-        _TRAIN_FIELDS.get(name, name)
-        for name in ctx.params
-        if getattr(ctx.get_parameter_source(name), "name", "") == "COMMANDLINE"
-    )
+    given = frozenset(_TRAIN_FIELDS.get(n, n) for n in ctx.params if _given(ctx, n))
     seeds = list(dict.fromkeys(seed or [0]))
     stems = [d.stem for d in data]
     if len(set(stems)) < len(stems):
@@ -785,6 +787,7 @@ def train(
             specs.append(MemberSpec(d, run, cfg, explicit=given))
     results = train_jobs(specs, jobs, resume=resume, progress=True)
     if results[0].interrupted:
+        _STATE["interrupt_reported"] = True
         typer.echo(
             f"interrupted at step {results[0].step}; checkpoints saved in {output} "
             "(continue with --resume)"
@@ -805,6 +808,20 @@ def train(
 
 
 _TRAIN_FIELDS = {"consistency": "consistency_fraction"}
+
+
+def _default_eval_dir(task: str) -> Path:
+    """``out/eval/<task>-<date>-<time>/``: where ``eval`` writes without ``-o``."""
+    import time
+
+    return Path("out") / "eval" / f"{task}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def _given(ctx: typer.Context, name: str) -> bool:
+    """Whether option ``name`` was given on the command line (not left at its default)."""
+    return getattr(ctx.get_parameter_source(name), "name", "") == "COMMANDLINE"
+
+
 """`train` options whose TrainConfig field has another name (the rest share it)."""
 
 
@@ -920,12 +937,13 @@ def eval_(
             raise UsageError("--video renders policy trials; it does not apply to --replay")
         from egospeedup.eval.replay import replay_file, replay_table
 
+        if output is None:
+            output = _default_eval_dir(task.value)
         report = replay_file(
             replay, task.value, output, limit=episodes, action_steps=action_steps, progress=True
         )
         typer.echo(replay_table(report, replay.name))
-        if output is not None:
-            typer.echo(f"wrote {output}/ (eval.json)")
+        typer.echo(f"wrote {output}/ (eval.json)")
         return
     if episodes is not None:
         raise UsageError("--episodes applies only with --replay (policies run --trials)")
@@ -945,9 +963,7 @@ def eval_(
         allow_incomplete=allow_incomplete,
     )
     if output is None:
-        import time
-
-        output = Path("out") / "eval" / f"{task.value}-{time.strftime('%Y%m%d-%H%M%S')}"
+        output = _default_eval_dir(task.value)
     report = evaluate_runs(runs, config, output, progress=True)
     typer.echo(report["table"])
     n_videos = sum(1 for t in report["trials"] if t["video"])
@@ -960,13 +976,20 @@ def eval_(
     )
 
 
+_STATE = {"interrupt_reported": False}
+"""Set by a command that reports its own Ctrl-C (train: what it saved)."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI on ``argv`` (default ``sys.argv[1:]``) and return the exit code."""
     args = list(sys.argv[1:] if argv is None else argv)
     sub = next((a for a in args if not a.startswith("-")), "")
     prog = f"egospeedup {sub}".strip() if sub in _command_names() else "egospeedup"
+    _STATE["interrupt_reported"] = False
     try:
         rv = app(args=args, prog_name="egospeedup", standalone_mode=False)
+        if rv == 130 and not _STATE["interrupt_reported"]:  # typer turns Ctrl-C into Exit(130)
+            _fail(prog, "interrupted; no output was written")
         return rv if isinstance(rv, int) else 0
     except EgoSpeedupError as exc:
         _fail(prog, str(exc))

@@ -121,6 +121,18 @@ def test_replay_at_tempo_one_reproduces_the_demos(collected, tmp_path, cli):
     assert "3/3" in out
 
 
+def test_replay_without_output_writes_the_default_report(collected, tmp_path, cli, monkeypatch):
+    """`eval --help` promises out/eval/<task>-<date>-<time>/ without -o, for --replay too."""
+    cli("retime", collected / "robot.h5", "--factor", 1, "-o", tmp_path / "nominal.h5")
+    monkeypatch.chdir(tmp_path)
+    rc, out, err = cli(
+        "eval", "--task", "rope", "--replay", tmp_path / "nominal.h5", "--episodes", 1
+    )
+    assert rc == 0, err
+    (report,) = (tmp_path / "out" / "eval").glob("rope-*/eval.json")
+    assert f"wrote {report.parent.relative_to(tmp_path)}/" in out
+
+
 def test_egospeedup_tempo_replays_faster(collected, tmp_path, cli):
     cli("tempo", collected / "robot.h5", collected / "human.csv", "-o", tmp_path / "t.csv")
     cli("retime", collected / "robot.h5", "--tempo", tmp_path / "t.csv", "-o", tmp_path / "ego.h5")

@@ -187,3 +187,36 @@ def load_checkpoint(run_dir: str | Path, device: str = "cpu") -> dict:
             path, "", f"cannot be loaded as an egospeedup checkpoint ({type(exc).__name__})"
         ) from None
     return ck
+
+
+INFERENCE_KEYS = ("ema", "obs_norm", "act_norm", "step", "config", "meta")
+"""What a policy needs to act (:class:`egospeedup.policy.policy.Policy`): the EMA weights,
+the normalisers, the step trained, the config and meta."""
+
+
+def export_policy(run_dir: str | Path, out_dir: str | Path) -> Path:
+    """Write an inference-only copy of a run: ``config.json`` as it is, and a
+    ``checkpoint.pt`` with :data:`INFERENCE_KEYS` only (about a third of the full one; no
+    optimiser, training weights or RNG states), plus ``exported_from``: the SHA-256 of the
+    full checkpoint it came from, the one an evaluation's provenance names. ``eval`` runs
+    it exactly as the full run (the same EMA weights); ``train --resume`` refuses it.
+
+    Raises:
+        InputError: ``run_dir`` is not a run (see :func:`read_run_config`).
+    """
+    import torch
+
+    from egospeedup.atomic import atomic_output
+    from egospeedup.provenance import sha256_file
+
+    run_dir, out_dir = Path(run_dir), Path(out_dir)
+    read_run_config(run_dir)
+    src = run_dir / CHECKPOINT
+    ck = torch.load(src, map_location="cpu", weights_only=True)
+    slim = {k: ck[k] for k in INFERENCE_KEYS}
+    slim["exported_from"] = sha256_file(src)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with atomic_output(out_dir / CONFIG) as tmp:
+        tmp.write_bytes((run_dir / CONFIG).read_bytes())
+    save_checkpoint(out_dir / CHECKPOINT, slim)
+    return out_dir

@@ -331,6 +331,11 @@ class _Member:
 
     def load(self) -> dict:
         ck = torch.load(self.ckpt_path, map_location=self.device, weights_only=True)
+        if "optimizer" not in ck:
+            raise UsageError(
+                f"{self.ckpt_path} is a policy exported for inference only (no optimiser "
+                "state); it cannot be resumed"
+            )
         self.gen.set_state(
             ck["generator"].to(self.gen.get_state().device)
             if self.device.type == "cpu"
