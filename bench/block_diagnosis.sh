@@ -5,7 +5,8 @@
 # with its loss.png is done, an evaluation with its eval.json is not redone (FORCE_EVAL=1
 # redoes them). Usage: bench/block_diagnosis.sh [NAME ...]   (default: every intervention)
 #        bench/block_diagnosis.sh --report   the chunked replay check of every training file
-#        made, then OUT/report/ (egospeedup report --against egospeedup over OUT/eval/*).
+#        made, then OUT/report/ (egospeedup report --against egospeedup over OUT/eval/*) and,
+#        where a third training seed was evaluated (OUT/eval3/, seeds 0-2), OUT/report3/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EXE=${EXE:-.venv/bin/egospeedup}
@@ -23,6 +24,7 @@ INTERVENTIONS=(
   "ego_integrated|ego_integrated||--tempo TEMPO --window integrated|"
   "ego_ramp|ego_ramp||--tempo TEMPO --ramp 10|"
   "ego_shared|ego_shared|--share phase|--tempo TEMPO|"
+  "ego_ramp_obs|ego_ramp||--tempo TEMPO --ramp 10|--obs-spacing tempo"
   "nominal|nominal||--factor 1|"
   "egospeedup_obs_linear|egospeedup||--tempo TEMPO|--obs-spacing tempo --obs-interp linear"
   "global2x_obs|global2x||--factor 2|--obs-spacing tempo"
@@ -60,6 +62,10 @@ print(f"wrote {out / 'report' / 'replay.md'}")
 PY
   $EXE report "$OUT"/eval/* -o "$OUT/report" --against egospeedup >/dev/null
   echo "wrote $OUT/report/ (against_egospeedup.md, grasp.md, table1.md, ...)"
+  if [[ -d "$OUT/eval3" ]]; then  # the third training seed of the main comparison
+    $EXE report "$OUT"/eval3/* -o "$OUT/report3" --against egospeedup >/dev/null
+    echo "wrote $OUT/report3/"
+  fi
   exit 0
 fi
 

@@ -166,6 +166,10 @@ _BEYOND: tuple[Method, ...] = (
            "the tempo ramps over 10 steps around each phase boundary (retime --ramp 10)",
            retime=("--tempo", "{tempo}", "--ramp", "10"), tempo_table="tempo",
            base="egospeedup"),
+    Method("ego_ramp_obs", "EgoSpeedUp, ramped tempo + tempo-spaced obs.", "beyond",
+           "the ramped tempo (retime --ramp 10) with tempo-spaced observations "
+           "(train --obs-spacing tempo)",
+           data="ego_ramp", train=("--obs-spacing", "tempo"), base="ego_ramp"),
     Method("ego_shared", "EgoSpeedUp, shared tempo", "beyond",
            "every episode the mean tempo of each phase (tempo --share phase)",
            retime=("--tempo", "{tempo}"), tempo_table="tempo_shared", base="egospeedup"),
@@ -178,7 +182,11 @@ Table II, then the variants beyond the paper."""
 
 GROUPS: dict[str, tuple[str, ...]] = {
     "paper": tuple(m.label for m in _PAPER),
-    "obs": tuple(m.label for m in _BEYOND if "--obs-spacing" in m.train),
+    "obs": tuple(
+        m.label
+        for m in _BEYOND
+        if "--obs-spacing" in m.train and m.base in {p.label for p in _PAPER if p.table == "I"}
+    ),
     "beyond": tuple(m.label for m in _BEYOND),
 }
 """Named selections (the workflow's ``methods``): the paper's Table I and II; the
