@@ -44,7 +44,10 @@ import json, sys
 from pathlib import Path
 from egospeedup.eval.report import render
 out = Path(sys.argv[1]); rows = []
-for f in sorted((out / "replay").glob("*/eval.json")):
+def order(f):
+    name, k = f.parent.name.rsplit("_k", 1)
+    return (name, int(k))
+for f in sorted((out / "replay").glob("*/eval.json"), key=order):
     r = json.loads(f.read_text()); s = r["summary"]; c = r["provenance"]["config"]
     name = f.parent.name.rsplit("_k", 1)[0]
     rows.append([name, c["action_steps"], c["window"], f"{s['successes']}/{s['trials']}",

@@ -470,7 +470,7 @@ def segment(
 
     Example: egospeedup segment data/block/robot.h5 -o phases.csv
     """
-    from egospeedup.segment import phase_names_of, segment_to_csv
+    from egospeedup.segment import degenerate_phases, phase_names_of, segment_to_csv
 
     b, used = segment_to_csv(
         robot,
@@ -489,6 +489,8 @@ def segment(
         f"wrote {output}: {len(b)} episodes; mean phase lengths (steps) "
         + ", ".join(f"{n} {m:.1f}" for n, m in zip(names, means))
     )
+    for line in degenerate_phases(b, list(names)):
+        typer.echo(f"warning: {line}", err=True)
 
 
 @app.command(cls=_Command)
@@ -1190,7 +1192,7 @@ def report(
     through each run's config.json; --tempo-data names it for runs that are not at hand,
     e.g. trained on another machine).
 
-    Example: egospeedup report runs/paper/block/eval runs/paper/rope/eval -o runs/paper
+    Example: egospeedup report runs/paper/*/eval/* -o out/report
     """
     from egospeedup.eval.report import write_report
 

@@ -132,6 +132,9 @@ def plot_eval(out_dir: Path, labels: list[str], aggs: list[dict], task: str) -> 
         ax.text(i, tot + 0.1, f"{int(tot)}", ha="center", va="bottom")
     ax.set_ylabel(f"failed trials (of {aggs[0]['trials']})")
     ax.set_ylim(0, max(aggs[0]["trials"], 1) * 1.08)
+    from matplotlib.ticker import MaxNLocator
+
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # trials are whole: no 0.25 ticks
     ax.set_title(f"{task}: failures by phase")
     ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)  # never over the bars
     fig.tight_layout()

@@ -370,3 +370,33 @@ def segment_to_csv(
     boundaries, desc = segment_file(robot_path, **kwargs)
     write_phase_table(out_path, boundaries, phase_names_of(robot_path))
     return boundaries, desc
+
+
+DEGENERATE_STEPS = 2
+"""A phase of at most this many recorded steps is degenerate (too short to carry a tempo)."""
+
+
+def degenerate_phases(
+    boundaries: dict[str, np.ndarray], names: list[str], max_steps: int = DEGENERATE_STEPS
+) -> list[str]:
+    """One line per phase that is degenerate (``<= max_steps`` steps) in at least half of
+    the episodes: its name, in how many, and the median length, so a segmentation whose
+    onset or threshold misfires is seen before its boundaries feed ``tempo``.
+
+    Args:
+        boundaries: episode -> (P+1,) boundaries, as :func:`segment_file` returns them.
+        names: the P phase names.
+    """
+    if not boundaries:
+        return []
+    lengths = np.stack([np.diff(np.asarray(b)) for b in boundaries.values()])  # (E, P)
+    out = []
+    for p, name in enumerate(names):
+        short = int((lengths[:, p] <= max_steps).sum())
+        if short * 2 >= len(lengths):
+            out.append(
+                f"phase {name!r} has <= {max_steps} steps in {short} of {len(lengths)} episodes "
+                f"(median {float(np.median(lengths[:, p])):g}); check --onset, --threshold and "
+                "--tolerance"
+            )
+    return out

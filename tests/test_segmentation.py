@@ -135,3 +135,28 @@ def test_segment_imported_data_without_object_observations(tmp_path, cli):
     assert rc == 2 and "names: j0, gripper.pos, j2" in err
     rc, _, err = cli("segment", path, "-o", tmp_path / "x.csv", "--onset", "object")
     assert rc == 1 and "no object-state observation" in err
+
+
+def test_segment_warns_about_a_degenerate_phase():
+    import numpy as np
+
+    from egospeedup.segment import degenerate_phases
+
+    b = {f"d{i}": np.array([0, 10, 12 if i < 2 else 20, 30, 40]) for i in range(4)}
+    assert degenerate_phases(b, ["a", "g", "m", "r"]) == [
+        "phase 'g' has <= 2 steps in 2 of 4 episodes (median 6); check --onset, --threshold "
+        "and --tolerance"
+    ]
+    b["d3"] = np.array([0, 10, 20, 30, 40])
+    b["d2"] = np.array([0, 10, 20, 30, 40])
+    b["d4"] = np.array([0, 10, 20, 30, 40])
+    assert degenerate_phases(b, ["a", "g", "m", "r"]) == []  # 2 of 5: most episodes are fine
+
+
+def test_segment_cli_prints_the_warning_on_stderr(cli, tmp_path):
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[1] / "data" / "example" / "robot.h5"
+    rc, out, err = cli("segment", example, "--onset", "motion", "-o", tmp_path / "p.csv")
+    assert rc == 0 and "warning: phase 'grasp' has <= 2 steps" in err
+    assert (tmp_path / "p.csv").is_file()

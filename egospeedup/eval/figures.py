@@ -26,25 +26,28 @@ def plot_failures_by_method(
     from egospeedup.plots import save_figure
 
     by = by_task(evals)
-    fig, axes = plt.subplots(1, len(by), figsize=(5.5 * len(by), 4.2), squeeze=False)
+    rows = max(len(e.labels) for e in by.values())
+    fig, axes = plt.subplots(  # horizontal bars: a method's name on one readable line
+        1, len(by), figsize=(6.0 * len(by), 1.2 + 0.32 * rows), squeeze=False
+    )
     for ax, (task, e) in zip(axes[0], by.items()):
         names = names or {}
         methods = in_order(e.labels, names)
-        bottom = np.zeros(len(methods))
+        left = np.zeros(len(methods))
         n = max(len(e.of(m)) for m in methods)
+        y = np.arange(len(methods))
         for kind in e.failure_kinds:
             vals = np.array([sum(t["failure"] == kind for t in e.of(m)) for m in methods], float)
-            ax.bar(range(len(methods)), vals, bottom=bottom, label=kind.replace("_", " "))
-            bottom += vals
-        for i, tot in enumerate(bottom):
-            ax.text(i, tot + 0.01 * n, f"{int(tot)}", ha="center", va="bottom", fontsize=8)
-        ax.set_ylim(0, n * 1.05)
-        ax.set_ylabel(f"failed trials (of {n})")
+            ax.barh(y, vals, left=left, label=kind.replace("_", " "))
+            left += vals
+        for i, tot in enumerate(left):
+            ax.text(tot + 0.01 * n, i, f"{int(tot)}", ha="left", va="center", fontsize=8)
+        ax.set_xlim(0, n * 1.08)
+        ax.set_xlabel(f"failed trials (of {n})")
         ax.set_title(f"{task}: failures by phase")
-        ax.set_xticks(
-            range(len(methods)), [names.get(m, m) for m in methods], rotation=30, ha="right"
-        )
-        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+        ax.set_yticks(y, [names.get(m, m) for m in methods], fontsize=8)
+        ax.invert_yaxis()  # the tables' order, top to bottom
+        ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
     return save_figure(fig, path, dpi=110)
 

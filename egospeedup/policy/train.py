@@ -858,7 +858,8 @@ def _plot_loss(path: Path, rows: list[list]) -> None:
     vsteps = [int(r[0]) for r in rows if r[2]]
     vloss = [float(r[2]) for r in rows if r[2]]
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot(steps, loss, label="train (batch mean)")
+    style = "o-" if len(steps) < 10 else "-"  # a short run's few points stay visible
+    ax.plot(steps, loss, style, label="train (batch mean)")
     if vloss:
         ax.plot(vsteps, vloss, "o-", label="validation (EMA, flow loss)")
     ax.set_xlabel("step")
