@@ -157,6 +157,6 @@ def test_segment_cli_prints_the_warning_on_stderr(cli, tmp_path):
     from pathlib import Path
 
     example = Path(__file__).resolve().parents[1] / "data" / "example" / "robot.h5"
-    rc, out, err = cli("segment", example, "--onset", "motion", "-o", tmp_path / "p.csv")
+    rc, _, err = cli("segment", example, "--onset", "motion", "-o", tmp_path / "p.csv")
     assert rc == 0 and "warning: phase 'grasp' has <= 2 steps" in err
     assert (tmp_path / "p.csv").is_file()
