@@ -312,7 +312,7 @@ def retime_file(
     phase_tempo = read_tempo_table(tempo_path, index) if tempo_path is not None else None
     labels = None
     if labels_path is not None:
-        from egospeedup.demospeedup import read_labels
+        from egospeedup.labels import read_labels
 
         labels = read_labels(labels_path, {e.name: e.length for e in index.episodes})
 

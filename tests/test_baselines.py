@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 import torch
 
-from egospeedup.demospeedup import kde_entropy, label_episode, pooled_entropy, read_labels
+from egospeedup.demospeedup import kde_entropy, label_episode, pooled_entropy
 from egospeedup.errors import InputError
+from egospeedup.labels import read_labels
 from egospeedup.policy.dataset import speed_chunks
 from egospeedup.retime import demospeedup_indices, padded_entries, retime_chunks, retime_indices
 from egospeedup.synthetic import make_robot_file

@@ -30,12 +30,9 @@ def train_autospeed(m, model, ema, resume: bool, progress: bool, stop_after, n_p
     from egospeedup.display import progress_bar
     from egospeedup.errors import UsageError
     from egospeedup.policy.flow import sample_times
-    from egospeedup.policy.train import (
-        TrainResult,
-        _plot_loss,
-        _write_log,
-        learning_rate,
-    )
+    from egospeedup.policy.runlog import TrainResult, learning_rate
+    from egospeedup.policy.runlog import plot_loss as _plot_loss
+    from egospeedup.policy.runlog import write_log as _write_log
 
     cfg, dev = m.cfg, m.device
     if cfg.backbone != "dit":

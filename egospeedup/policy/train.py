@@ -20,9 +20,7 @@ every member and stops cleanly.
 from __future__ import annotations
 
 import copy
-import csv
 import json
-import math
 import os
 import signal
 import threading
@@ -59,9 +57,15 @@ from egospeedup.policy.dataset import (
 from egospeedup.policy.flow import consistency_count, draw_noise, flow_loss, masked_mse
 from egospeedup.policy.network import count_parameters, ensemble_linear, mlp_forward
 from egospeedup.policy.normalizer import MinMax
+from egospeedup.policy.runlog import (
+    TrainResult,
+    learning_rate,
+)
+from egospeedup.policy.runlog import plot_loss as _plot_loss
+from egospeedup.policy.runlog import read_log as _read_log
+from egospeedup.policy.runlog import write_log as _write_log
 from egospeedup.provenance import file_record, run_record, sha256_file, to_json
 
-LOG_COLUMNS = ("step", "loss", "val_loss", "lr", "samples_per_s")
 RESUMABLE = ("steps", "device", "threads", "checkpoint_every", "log_every")
 """TrainConfig fields that may differ on --resume (the rest define the run)."""
 
@@ -101,15 +105,6 @@ def sigterm_interrupts(forward: bool = False) -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
-def learning_rate(step: int, cfg: TrainConfig) -> float:
-    """Linear warm-up to ``lr``, then cosine decay to ``lr_final`` at ``steps``."""
-    if step < cfg.warmup_steps:
-        return cfg.lr * (step + 1) / cfg.warmup_steps
-    span = max(cfg.steps - cfg.warmup_steps, 1)
-    p = min((step - cfg.warmup_steps) / span, 1.0)
-    return cfg.lr_final + 0.5 * (cfg.lr - cfg.lr_final) * (1 + math.cos(math.pi * p))
-
-
 def resolve_device(name: str) -> torch.device:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
@@ -118,17 +113,6 @@ def resolve_device(name: str) -> torch.device:
     if name not in ("cpu", "cuda"):
         raise UsageError(f"unknown device {name!r}; expected auto, cpu or cuda")
     return torch.device(name)
-
-
-@dataclass
-class TrainResult:
-    run_dir: Path
-    step: int
-    final_loss: float
-    val_loss: float | None
-    samples_per_s: float
-    parameters: int
-    interrupted: bool
 
 
 @dataclass(frozen=True)
@@ -831,45 +815,6 @@ def _validate(call, ema_params: dict, va: _Tensors | None, cfg: TrainConfig) -> 
     tt = t[:, None, None]
     v = call(ema_params, (1 - tt) * x0 + tt * x1, t, obs)
     return float(masked_mse(v, x1 - x0, mask))
-
-
-def _write_log(path: Path, rows: list[list]) -> None:
-    with atomic_output(path) as tmp, open(tmp, "w", newline="") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(LOG_COLUMNS)
-        w.writerows(rows)
-
-
-def _read_log(path: Path, upto: int) -> list[list]:
-    if not path.is_file():
-        return []
-    with open(path, newline="") as fh:
-        return [r for r in list(csv.reader(fh))[1:] if r and int(r[0]) <= upto]
-
-
-def _plot_loss(path: Path, rows: list[list]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    steps = [int(r[0]) for r in rows]
-    loss = [float(r[1]) for r in rows]
-    vsteps = [int(r[0]) for r in rows if r[2]]
-    vloss = [float(r[2]) for r in rows if r[2]]
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    style = "o-" if len(steps) < 10 else "-"  # a short run's few points stay visible
-    ax.plot(steps, loss, style, label="train (batch mean)")
-    if vloss:
-        ax.plot(vsteps, vloss, "o-", label="validation (EMA, flow loss)")
-    ax.set_xlabel("step")
-    ax.set_ylabel("loss")
-    ax.set_yscale("log")
-    ax.legend()
-    fig.tight_layout()
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
-    plt.close(fig)
 
 
 __all__ = ["MemberSpec", "TrainResult", "learning_rate", "train", "train_group"]
