@@ -150,7 +150,7 @@ SNAKE := $(BIN)/snakemake -s experiments/paper/Snakefile
 SMOKE ?= $(shell mktemp -d -u /tmp/egospeedup-smoke.XXXXXX)
 
 # The paper's comparison (Table I and II; experiments/paper/Snakefile, options in its
-# config.yaml) on this machine's cores: every (method, seed) policy its own job, one
+# config.yaml) on the local cores: every (method, seed) policy its own job, one
 # evaluation per method, the report into $(PAPER)/. Resumable: an interrupted training
 # resumes from its checkpoint, a finished evaluation is never redone. More methods or
 # other budgets: PAPER_CONFIG="methods=[paper,beyond] trials=20"; other snakemake

@@ -553,8 +553,8 @@ def write_report(
             if left:
                 warn(
                     f"tempo.png leaves out {task}: {', '.join(left)}: their training data is "
-                    "not on this machine (name it with --tempo-data TASK:LABEL=FILE)"
+                    "not at hand (name it with --tempo-data TASK:LABEL=FILE)"
                 )
         if not any(sources.values()):
-            warn("no tempo.png: no evaluated method's training data is on this machine")
+            warn("no tempo.png: no evaluated method's training data is at hand")
     return written
