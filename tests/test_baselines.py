@@ -282,3 +282,30 @@ def test_autospeed_trains_resumes_and_acts(tmp_path, cli):
     assert pol.act(obs).shape == (pol.action_dim,)
     rc, _, err = cli("train", src, "-o", tmp_path / "x", "--autospeed", "2:1", "--steps", 1)
     assert rc == 2 and "--autospeed" in err
+
+
+def test_autospeed_resume_equals_uninterrupted(tmp_path):
+    """AutoSpeed runs in the one training loop: stopped in its S2 stage and resumed, it is
+    the uninterrupted run bit for bit (network, ratio head, their EMAs, the log)."""
+    from egospeedup.policy.config import TrainConfig
+    from egospeedup.policy.train import train
+
+    src = make_robot_file(tmp_path / "r.h5", episodes=3, seed=2)
+    cfg = TrainConfig(
+        steps=12, batch_size=8, threads=1, checkpoint_every=3, log_every=3, autospeed=(0.8, 2.2)
+    )
+    full = train(src, tmp_path / "full", cfg)
+    part = train(src, tmp_path / "split", cfg, stop_after=6)
+    assert part.step == 6 and not (tmp_path / "split" / "ratio_tempo.h5").exists()
+    rest = train(src, tmp_path / "split", cfg, resume=True)
+    assert full.step == rest.step == 12
+    a = torch.load(tmp_path / "full" / "checkpoint.pt", weights_only=True)
+    b = torch.load(tmp_path / "split" / "checkpoint.pt", weights_only=True)
+    for part_name in ("model", "ema", "ratio_head", "ratio_ema"):
+        for k in a[part_name]:
+            assert torch.equal(a[part_name][k], b[part_name][k]), (part_name, k)
+    rows = lambda run: [
+        r.split(",")[:4] for r in (tmp_path / run / "train_log.csv").read_text().splitlines()
+    ]
+    assert rows("full") == rows("split") and len(rows("full")) == 1 + 4
+    assert (tmp_path / "split" / "ratio_tempo.h5").is_file()

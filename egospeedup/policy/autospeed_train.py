@@ -1,21 +1,20 @@
-"""The AutoSpeed training loop (one policy): candidates, selection, stages, ratio head.
+"""AutoSpeed's objective in the one training loop: candidates, selection, stages, ratio head.
 
-The maths is in :mod:`egospeedup.policy.autospeed`; this is its use in training, with
-the run directory, checkpoints, logs and resume of every other run
-(:mod:`egospeedup.policy.train`). The checkpoint adds ``ratio_head`` and ``ratio_ema``.
+The maths is in :mod:`egospeedup.policy.autospeed`; this is its use in training. The
+loop (:mod:`egospeedup.policy.loop`) gives it the schedule, optimiser, EMA, logs,
+checkpoints, resume and interrupt handling of every other method.
 """
 
 from __future__ import annotations
 
 import copy
-import json
-import time
 
 import numpy as np
 import torch
 
 from egospeedup.policy import autospeed as AS
-from egospeedup.policy.checkpoint import RATIO_TEMPO, save_checkpoint
+from egospeedup.policy.checkpoint import RATIO_TEMPO
+from egospeedup.policy.network import count_parameters
 
 
 def _candidates(m, H: int, device) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -25,166 +24,135 @@ def _candidates(m, H: int, device) -> tuple[torch.Tensor, torch.Tensor, torch.Te
     return torch.from_numpy(v).float().to(device), M, w
 
 
-def train_autospeed(m, model, ema, resume: bool, progress: bool, stop_after, n_params: int):
-    """Train member ``m`` (a :class:`egospeedup.policy.train._Member` with its tensors)."""
-    from egospeedup.display import progress_bar
-    from egospeedup.errors import UsageError
-    from egospeedup.policy.flow import sample_times
-    from egospeedup.policy.runlog import TrainResult, learning_rate
-    from egospeedup.policy.runlog import plot_loss as _plot_loss
-    from egospeedup.policy.runlog import write_log as _write_log
+class AutoSpeedObjective:
+    """AutoSpeed's part of the one training loop (:mod:`egospeedup.policy.loop`) for one
+    member ``m`` (a :class:`egospeedup.policy.train._Member` with its tensors).
 
-    cfg, dev = m.cfg, m.device
-    if cfg.backbone != "dit":
-        raise UsageError(
-            "--autospeed needs the dit backbone (its ratio head reads the observation feature)"
-        )
-    H, A = m.meta.horizon, m.meta.action_dim
-    tempos, M, weight = _candidates(m, H, dev)
-    V = len(tempos)
-    head = AS.RatioHead(model.d, V).to(dev)
-    head_ema = copy.deepcopy(head)
-    params = [*model.parameters(), *head.parameters()]
-    opt = torch.optim.AdamW(params, lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay)
-    if resume:
-        ck = torch.load(m.ckpt_path, map_location=dev, weights_only=True)
-        head.load_state_dict(ck["ratio_head"])
-        head_ema.load_state_dict(ck["ratio_ema"])
-        opt.load_state_dict(ck["optimizer"])
-    m.write_config([str(m.run_dir)], n_params)
-    encoder = [*model.obs_in.parameters(), model.obs_pos]
+    Each step draws a batch, builds every candidate tempo's chunk (Eq. AS-1, the
+    resampling matrices of :func:`egospeedup.policy.autospeed.resample_matrices`) and,
+    by the stage of :func:`egospeedup.policy.autospeed.schedule`: S1 the mean flow loss
+    over all candidates; S2 the flow loss on the candidate selected by the weighted
+    prediction error (:func:`egospeedup.policy.autospeed.select`) plus the ratio head's
+    cross-entropy on it; S3 the flow loss on the ratio head's own choice, with the
+    observation encoder frozen. The ratio head and its EMA are optimised and averaged
+    with the network; its checkpoint adds ``ratio_head`` and ``ratio_ema``.
+    """
 
-    def targets(rows):  # (B, V, H, A) candidate chunks, normalised
-        return torch.einsum("vhn,bna->bvha", M, m.tr.windows(rows))
+    desc = "train autospeed"
+    fused = False
 
-    def all_candidates(x0, t, obs, cond, Y):
+    def __init__(self, m, model, ema, ck: dict | None) -> None:
+        from egospeedup.errors import UsageError
+
+        cfg, dev = m.cfg, m.device
+        if cfg.backbone != "dit":
+            raise UsageError(
+                "--autospeed needs the dit backbone (its ratio head reads the observation feature)"
+            )
+        self.m, self.members, self.cfg, self.device = m, [m], cfg, dev
+        self.model, self.ema = model, ema
+        self.n_params = count_parameters(model)
+        self.H, self.A = m.meta.horizon, m.meta.action_dim
+        self.tempos, self.M, self.weight = _candidates(m, self.H, dev)
+        self.V = len(self.tempos)
+        self.head = AS.RatioHead(model.d, self.V).to(dev)
+        self.head_ema = copy.deepcopy(self.head)
+        if ck is not None:
+            self.head.load_state_dict(ck["ratio_head"])
+            self.head_ema.load_state_dict(ck["ratio_ema"])
+        self.params = [*model.parameters(), *self.head.parameters()]
+        self.ema_pairs = [
+            (pe, p)
+            for dst, src in ((ema, model), (self.head_ema, self.head))
+            for pe, p in zip(dst.parameters(), src.parameters())
+        ]
+        self.encoder = [*model.obs_in.parameters(), model.obs_pos]
+        self.chosen = torch.zeros(self.V, dtype=torch.float64)
+        self.stage = "s1"
+
+    def _all_candidates(self, x0, t, obs, cond, Y):
         """Noisy inputs (B*V, H, A) of every candidate with one noise and one flow time,
         and the network's velocity on them."""
+        V = self.V
         tt = t[:, None, None, None]
         xt = ((1 - tt) * x0[:, None] + tt * Y).flatten(0, 1)
         rep = lambda z: z.repeat_interleave(V, dim=0)
-        return xt, rep(t), model(xt, rep(t), rep(obs), rep(cond))
+        return xt, rep(t), self.model(xt, rep(t), rep(obs), rep(cond))
 
-    def save() -> None:
-        save_checkpoint(
-            m.ckpt_path,
-            {
-                "model": model.state_dict(),
-                "ema": ema.state_dict(),
-                "ratio_head": head.state_dict(),
-                "ratio_ema": head_ema.state_dict(),
-                "optimizer": opt.state_dict(),
-                "generator": m.gen.get_state(),
-                "torch_rng": m.torch_rng,
-                "step": m.step,
-                "obs_norm": m.obs_n.state(),
-                "act_norm": m.act_n.state(),
-                "config": json.dumps(cfg.to_dict()),
-                "meta": json.dumps(m.meta.to_dict()),
-            },
-        )
-        _write_log(m.run_dir / "train_log.csv", m.log_rows)
+    def loss(self, step: int) -> torch.Tensor:
+        from egospeedup.policy.flow import sample_times
 
-    step = m.step
-    end = cfg.steps if stop_after is None else min(cfg.steps, stop_after)
-    B = cfg.batch_size
-    acc, n_acc, t_mark, samples, last, val = 0.0, 0, time.perf_counter(), 0, float("nan"), None
-    sps = 0.0
-    chosen = torch.zeros(V, dtype=torch.float64)
-    interrupted = False
-    try:
-        with progress_bar(cfg.steps - step, "train autospeed", "step", progress) as bar:
-            while step < end:
-                stage, lam = AS.schedule(step, cfg.steps)
-                for g in opt.param_groups:
-                    g["lr"] = learning_rate(step, cfg)
-                for p in encoder:
-                    p.requires_grad_(stage != "s3")
-                rows = torch.randint(len(m.tr), (B,), generator=m.gen, device=dev)
-                x0 = torch.randn((B, H, A), generator=m.gen, device=dev)
-                t = sample_times(B, m.gen, dev)
-                obs = m.tr.obs[m.tr.hist[rows]]
-                Y = targets(rows)
-                tt = t[:, None, None]
-                cond = model.encode(obs)
-                feat = cond.mean(dim=1)
-                if stage == "s1":  # the mean flow loss over every candidate
-                    _, _, pred = all_candidates(x0, t, obs, cond, Y)
-                    loss = ((pred - (Y - x0[:, None]).flatten(0, 1)) ** 2).mean()
-                else:
-                    with torch.no_grad():
-                        v_hat = tempos[head(feat).argmax(1)]
-                        if stage == "s2":  # select v* by the weighted prediction error
-                            xt, t_rep, pred = all_candidates(x0, t, obs, cond, Y)
-                            x1_hat = xt + (1 - t_rep)[:, None, None] * pred
-                            err = ((x1_hat - Y.flatten(0, 1)) ** 2).mean((1, 2)).view(B, V)
-                            idx = AS.select(err, weight, tempos, v_hat, lam)
-                        else:  # S3: the candidate the ratio head predicts
-                            idx = head(feat).argmax(1)
-                    target = Y[torch.arange(B, device=dev), idx]
-                    xt = (1 - tt) * x0 + tt * target
-                    loss = ((model(xt, t, obs, cond) - (target - x0)) ** 2).mean()
-                    if stage == "s2":
-                        ce = torch.nn.functional.cross_entropy(head(feat), idx)
-                        loss = loss + AS.CE_WEIGHT * ce
-                    chosen += torch.bincount(idx.cpu(), minlength=V).double()
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(params, 1.0)
-                opt.step()
-                decay = min(cfg.ema_decay, (1 + step) / (10 + step))
-                with torch.no_grad():
-                    for dst, src in ((ema, model), (head_ema, head)):
-                        for pe, p in zip(dst.parameters(), src.parameters()):
-                            pe.lerp_(p, 1.0 - decay)
-                step += 1
-                m.step = step
-                samples += B
-                acc += float(loss.detach())
-                n_acc += 1
-                bar.update(1)
-                if step % cfg.log_every == 0 or step == end:
-                    now = time.perf_counter()
-                    sps = samples / max(now - t_mark, 1e-9)
-                    last = acc / n_acc
-                    ckpt = step % cfg.checkpoint_every == 0 or step == end
-                    val = _validate(ema, m, tempos, M) if ckpt else None
-                    mean_v = (
-                        float((chosen * tempos.cpu().double()).sum() / chosen.sum())
-                        if chosen.sum() > 0
-                        else float("nan")
-                    )
-                    m.log_rows.append(
-                        [
-                            step,
-                            f"{last:.6f}",
-                            "" if val is None else f"{val:.6f}",
-                            f"{learning_rate(step - 1, cfg):.3e}",
-                            f"{sps:.1f}",
-                        ]
-                    )
-                    bar.set_postfix_str(f"{stage} loss={last:.4f} mean v*={mean_v:.2f}")
-                    acc, n_acc, samples, t_mark = 0.0, 0, 0, now
-                    chosen.zero_()
-                if step % cfg.checkpoint_every == 0 or step == end:
-                    save()
-    except KeyboardInterrupt:
-        interrupted = True
-        save()
-    if step == cfg.steps:
-        _plot_loss(m.run_dir / "loss.png", m.log_rows)
+        m, cfg, dev, model, head = self.m, self.cfg, self.device, self.model, self.head
+        B, H, A, tempos = cfg.batch_size, self.H, self.A, self.tempos
+        stage, lam = AS.schedule(step, cfg.steps)
+        self.stage = stage
+        for p in self.encoder:
+            p.requires_grad_(stage != "s3")
+        rows = torch.randint(len(m.tr), (B,), generator=m.gen, device=dev)
+        x0 = torch.randn((B, H, A), generator=m.gen, device=dev)
+        t = sample_times(B, m.gen, dev)
+        obs = m.tr.obs[m.tr.hist[rows]]
+        Y = torch.einsum("vhn,bna->bvha", self.M, m.tr.windows(rows))  # (B, V, H, A)
+        tt = t[:, None, None]
+        cond = model.encode(obs)
+        feat = cond.mean(dim=1)
+        if stage == "s1":  # the mean flow loss over every candidate
+            _, _, pred = self._all_candidates(x0, t, obs, cond, Y)
+            loss = ((pred - (Y - x0[:, None]).flatten(0, 1)) ** 2).mean()
+        else:
+            with torch.no_grad():
+                v_hat = tempos[head(feat).argmax(1)]
+                if stage == "s2":  # select v* by the weighted prediction error
+                    xt, t_rep, pred = self._all_candidates(x0, t, obs, cond, Y)
+                    x1_hat = xt + (1 - t_rep)[:, None, None] * pred
+                    err = ((x1_hat - Y.flatten(0, 1)) ** 2).mean((1, 2)).view(B, self.V)
+                    idx = AS.select(err, self.weight, tempos, v_hat, lam)
+                else:  # S3: the candidate the ratio head predicts
+                    idx = head(feat).argmax(1)
+            target = Y[torch.arange(B, device=dev), idx]
+            xt = (1 - tt) * x0 + tt * target
+            loss = ((model(xt, t, obs, cond) - (target - x0)) ** 2).mean()
+            if stage == "s2":
+                ce = torch.nn.functional.cross_entropy(head(feat), idx)
+                loss = loss + AS.CE_WEIGHT * ce
+            self.chosen += torch.bincount(idx.cpu(), minlength=self.V).double()
+        return loss.reshape(1)
+
+    def clip(self) -> None:
+        torch.nn.utils.clip_grad_norm_(self.params, 1.0)
+
+    def checkpoint(self, k: int, opt_state: dict) -> dict:
+        return {
+            "model": self.model.state_dict(),
+            "ema": self.ema.state_dict(),
+            "ratio_head": self.head.state_dict(),
+            "ratio_ema": self.head_ema.state_dict(),
+            "optimizer": opt_state,
+        }
+
+    def validate(self, k: int) -> float | None:
+        return _validate(self.ema, self.m, self.tempos, self.M)
+
+    def postfix(self, last: list[float], sps: float) -> str:
+        c = self.chosen
+        mean_v = float((c * self.tempos.cpu().double()).sum() / c.sum()) if c.sum() > 0 else None
+        c.zero_()
+        shown = "-" if mean_v is None else f"{mean_v:.2f}"
+        return f"{self.stage} loss={last[0]:.4f} mean v*={shown}"
+
+    def finish(self) -> None:
+        m, cfg = self.m, self.cfg
         AS.write_ratio_tempo(
             m.run_dir / RATIO_TEMPO,
             m.spec.data_path,
-            ema,
-            head_ema,
+            self.ema,
+            self.head_ema,
             m.obs_n,
             m.meta.obs_keys,
             cfg.obs_steps,
             cfg.obs_clip,
             cfg.autospeed,
         )
-    return TrainResult(m.run_dir, step, last, val, sps, n_params, interrupted)
 
 
 @torch.no_grad()

@@ -116,6 +116,9 @@ class TrainConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["betas"] = list(self.betas)
+        for k in ("speed_aug", "autospeed"):  # a tuple and its saved JSON list compare equal
+            if d[k] is not None:
+                d[k] = [float(x) for x in d[k]]
         return d
 
     @classmethod

@@ -1,7 +1,7 @@
-"""What every training loop shares: the learning-rate schedule, the result of a run, and
-its log (``train_log.csv``, ``loss.png``). Both loops (:mod:`egospeedup.policy.train` and
-:mod:`egospeedup.policy.autospeed_train`) import this; neither imports the other's
-internals, so the dependency runs one way (``train`` -> ``autospeed_train`` -> here)."""
+"""What the training loop (:mod:`egospeedup.policy.loop`) writes and reads: the
+learning-rate schedule, the result of a run, and its log (``train_log.csv``,
+``loss.png``). The dependency runs one way: ``train`` -> ``loop`` / ``autospeed_train``
+-> here."""
 
 from __future__ import annotations
 

@@ -24,7 +24,6 @@ import json
 import os
 import signal
 import threading
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
@@ -43,7 +42,6 @@ from egospeedup.policy.checkpoint import (
     checkpoint_step,
     chunk_base,
     relative_frame,
-    save_checkpoint,
 )
 from egospeedup.policy.config import TrainConfig
 from egospeedup.policy.dataset import (
@@ -55,15 +53,14 @@ from egospeedup.policy.dataset import (
     speed_chunks,
 )
 from egospeedup.policy.flow import consistency_count, draw_noise, flow_loss, masked_mse
+from egospeedup.policy.loop import run_loop
 from egospeedup.policy.network import count_parameters, ensemble_linear, mlp_forward
 from egospeedup.policy.normalizer import MinMax
 from egospeedup.policy.runlog import (
     TrainResult,
     learning_rate,
 )
-from egospeedup.policy.runlog import plot_loss as _plot_loss
 from egospeedup.policy.runlog import read_log as _read_log
-from egospeedup.policy.runlog import write_log as _write_log
 from egospeedup.provenance import file_record, run_record, sha256_file, to_json
 
 RESUMABLE = ("steps", "device", "threads", "checkpoint_every", "log_every")
@@ -334,6 +331,18 @@ class _Member:
         self.log_rows = _read_log(self.run_dir / "train_log.csv", self.step)
         return ck
 
+    def state(self) -> dict:
+        """What every method's checkpoint holds of this member besides its weights."""
+        return {
+            "generator": self.gen.get_state(),
+            "torch_rng": self.torch_rng,
+            "step": self.step,
+            "obs_norm": self.obs_n.state(),
+            "act_norm": self.act_n.state(),
+            "config": json.dumps(self.cfg.to_dict()),
+            "meta": json.dumps(self.meta.to_dict()),
+        }
+
     def tensors(self) -> None:
         o, a = self.obs_n.to(self.device), self.act_n.to(self.device)
         rel = self.meta.relative
@@ -541,10 +550,6 @@ def _train_group(
     specs: list[MemberSpec], *, resume: bool, progress: bool, stop_after: int | None
 ) -> list[TrainResult]:
     """The body of :func:`train_group`."""
-    from torch.func import functional_call, stack_module_state, vmap
-
-    from egospeedup.display import progress_bar
-
     specs = _check_specs(
         [replace(s, data_path=Path(s.data_path), run_dir=Path(s.run_dir)) for s in specs], resume
     )
@@ -579,10 +584,10 @@ def _train_group(
 
     models = [m.model for m in members]
     emas = [copy.deepcopy(m.model) for m in members]
-    opt_states = []
+    cks: list[dict | None] = [None] * K
     if resume:
-        for m, model, ema in zip(members, models, emas):
-            ck = m.load()
+        for k, (m, model, ema) in enumerate(zip(members, models, emas)):
+            ck = cks[k] = m.load()
             if ck["meta"] and RunMeta.from_dict(json.loads(ck["meta"])) != m.meta:
                 raise InputError(m.spec.data_path, "", f"does not match the data of {m.run_dir}")
             saved = json.loads((m.run_dir / CONFIG).read_text())
@@ -595,172 +600,123 @@ def _train_group(
                 )
             model.load_state_dict(ck["model"])
             ema.load_state_dict(ck["ema"])
-            opt_states.append(ck["optimizer"])
         if len({m.step for m in members}) > 1:
             raise UsageError("runs resumed together must have stopped at the same step")
     for m in members:
         m.tensors()
-    if cfg.autospeed is not None:  # its own loop (per-sample selection, stages, ratio head)
-        from egospeedup.policy.autospeed_train import train_autospeed
+    if cfg.autospeed is not None:  # its objective: per-sample selection, stages, ratio head
+        from egospeedup.policy.autospeed_train import AutoSpeedObjective
 
-        return [
-            train_autospeed(m, model, ema, resume, progress, stop_after, count_parameters(model))
-            for m, model, ema in zip(members, models, emas)
-        ]
-    params, _ = stack_module_state(models)
-    ema_params, _ = stack_module_state(emas)
-    ema_params = {k: v.detach() for k, v in ema_params.items()}
-    names = list(params)
-    template = copy.deepcopy(models[0]).to("meta")
-    n_params = count_parameters(models[0])
-    del models, emas
-
-    def call(p, x, t, o):
-        return functional_call(template, p, (x, t, o))
-
-    if cfg.backbone == "mlp":  # K networks as one batched matmul per layer
-
-        def ensemble(p):
-            return lambda x, t, o: mlp_forward(
-                p, x, t, o, cfg.mlp_layers, template.t_dim, ensemble_linear
+        results = []
+        for m, model, ema, ck in zip(members, models, emas, cks):
+            obj = AutoSpeedObjective(m, model, ema, ck)
+            results += run_loop(
+                obj, cfg, ck and ck["optimizer"], progress=progress, stop_after=stop_after
             )
+        return results
+    obj = _FlowObjective(members, models, emas, device)
+    del models, emas
+    state = _stack_optimizer([ck["optimizer"] for ck in cks]) if resume else None
+    return run_loop(obj, cfg, state, progress=progress, stop_after=stop_after)
 
-    elif K == 1:  # one module: call it directly on member 0's weights (no vmap overhead)
 
-        def ensemble(p):
-            return lambda x, t, o: call({n: v[0] for n, v in p.items()}, x[0], t[0], o[0])[None]
+class _FlowObjective:
+    """The flow-matching loss (with the consistency term) on each member's targets: the
+    retimed file's chunks, the plain chunks, or SpeedAug's drawn tempo. The K members'
+    weights are stacked and run as one ensemble (module docstring)."""
 
-    else:  # any module: torch.func.vmap over the stacked weights
-        vcall = vmap(call)
+    def __init__(self, members: list[_Member], models, emas, device: torch.device) -> None:
+        from torch.func import functional_call, stack_module_state, vmap
 
-        def ensemble(p):
-            return lambda x, t, o: vcall(p, x, t, o)
+        cfg = members[0].cfg
+        self.members, self.cfg, self.device = members, cfg, device
+        K = len(members)
+        params, _ = stack_module_state(models)
+        ema_params, _ = stack_module_state(emas)
+        ema_params = {k: v.detach() for k, v in ema_params.items()}
+        self.names = names = list(params)
+        self.stacked, self.ema_stacked = params, ema_params
+        template = copy.deepcopy(models[0]).to("meta")
+        self.n_params = count_parameters(models[0])
 
-    net, ema_net = ensemble(params), ensemble(ema_params)
+        def call(p, x, t, o):
+            return functional_call(template, p, (x, t, o))
 
-    opt = torch.optim.AdamW(
-        [params[n] for n in names],
-        lr=cfg.lr,
-        betas=cfg.betas,
-        weight_decay=cfg.weight_decay,
-        fused=True,  # one pass over the weights per step (measured: bench/bench_train.py)
-    )
-    if opt_states:
-        opt.load_state_dict(_stack_optimizer(opt_states))
-    labels = [str(m.run_dir) for m in members]
-    for m in members:
-        m.write_config(labels, n_params)
+        if cfg.backbone == "mlp":  # K networks as one batched matmul per layer
 
-    def member_state(k: int) -> dict:
-        m = members[k]
+            def ensemble(p):
+                return lambda x, t, o: mlp_forward(
+                    p, x, t, o, cfg.mlp_layers, template.t_dim, ensemble_linear
+                )
+
+        elif K == 1:  # one module: call it directly on member 0's weights (no vmap overhead)
+
+            def ensemble(p):
+                return lambda x, t, o: call({n: v[0] for n, v in p.items()}, x[0], t[0], o[0])[None]
+
+        else:  # any module: torch.func.vmap over the stacked weights
+            vcall = vmap(call)
+
+            def ensemble(p):
+                return lambda x, t, o: vcall(p, x, t, o)
+
+        self.call = call
+        self.net, self.ema_net = ensemble(params), ensemble(ema_params)
+        self.params = [params[n] for n in names]
+        self.ema_pairs = [(ema_params[n], params[n]) for n in names]
+        self.fused = True  # one pass over the weights per step (measured: bench/bench_train.py)
+        self.desc = "train" if K == 1 else f"train x{K}"
+        self.n_c = consistency_count(cfg.batch_size, cfg.consistency_fraction)
+        m0 = members[0].meta
+        self.shape = (cfg.batch_size, m0.horizon, m0.action_dim)
+        self.autocast = torch.autocast(
+            device.type, dtype=torch.bfloat16, enabled=cfg.precision == "bf16"
+        )  # the passes only: parameters, optimiser, EMA and the loss stay float32
+
+    def loss(self, step: int) -> torch.Tensor:
+        cfg, dev = self.cfg, self.device
+        xs, os_, ms, x0s, ts, tcs = [], [], [], [], [], []
+        for m in self.members:  # each member draws what a lone run draws, in that order
+            rows = torch.randint(len(m.tr), (cfg.batch_size,), generator=m.gen, device=dev)
+            x1, obs, mask = m.tr.batch(rows, cfg.joint_noise, m.gen)
+            x0, t, tc = draw_noise(self.shape, self.n_c, cfg.consistency_dt, m.gen, dev)
+            xs.append(x1), os_.append(obs), ms.append(mask)
+            x0s.append(x0), ts.append(t), tcs.append(tc)
+        stack = torch.stack
+        with self.autocast:
+            loss, _ = flow_loss(
+                self.net,
+                self.ema_net,
+                stack(xs),
+                stack(os_),
+                stack(ms),
+                stack(x0s),
+                stack(ts),
+                stack(tcs),
+                cfg.consistency_dt,
+            )
+        return loss.float()
+
+    def clip(self) -> None:
+        _clip_per_member(self.params, 1.0)
+
+    def checkpoint(self, k: int, opt_state: dict) -> dict:
         return {
-            "model": {n: params[n][k].detach().clone() for n in names},
-            "ema": {n: ema_params[n][k].clone() for n in names},
-            "optimizer": _member_optimizer(opt.state_dict(), k),
-            "generator": m.gen.get_state(),
-            "torch_rng": m.torch_rng,
-            "step": m.step,
-            "obs_norm": m.obs_n.state(),
-            "act_norm": m.act_n.state(),
-            "config": json.dumps(m.cfg.to_dict()),
-            "meta": json.dumps(m.meta.to_dict()),
+            "model": {n: self.stacked[n][k].detach().clone() for n in self.names},
+            "ema": {n: self.ema_stacked[n][k].clone() for n in self.names},
+            "optimizer": _member_optimizer(opt_state, k),
         }
 
-    def save() -> None:
-        for k, m in enumerate(members):
-            save_checkpoint(m.ckpt_path, member_state(k))
-            _write_log(m.run_dir / "train_log.csv", m.log_rows)
+    def validate(self, k: int) -> float | None:
+        m = self.members[k]
+        return _validate(self.call, {n: self.ema_stacked[n][k] for n in self.names}, m.va, m.cfg)
 
-    step = members[0].step
-    end = cfg.steps if stop_after is None else min(cfg.steps, stop_after)
-    B = cfg.batch_size
-    n_c = consistency_count(B, cfg.consistency_fraction)
-    H, A = m0.horizon, m0.action_dim
-    interrupted, n_acc, t_mark, samples = False, 0, time.perf_counter(), 0
-    loss_acc = torch.zeros(K, dtype=torch.float64)
-    sps, last = 0.0, [float("nan")] * K
-    vals: list[float | None] = [None] * K
-    desc = "train" if K == 1 else f"train x{K}"
-    autocast = torch.autocast(
-        device.type, dtype=torch.bfloat16, enabled=cfg.precision == "bf16"
-    )  # the passes only: parameters, optimiser, EMA and the loss stay float32
-    try:
-        with progress_bar(cfg.steps - step, desc, "step", progress) as bar:
-            while step < end:
-                lr = learning_rate(step, cfg)
-                for g in opt.param_groups:
-                    g["lr"] = lr
-                xs, os_, ms, x0s, ts, tcs = [], [], [], [], [], []
-                for m in members:  # each member draws what a lone run draws, in that order
-                    rows = torch.randint(len(m.tr), (B,), generator=m.gen, device=device)
-                    x1, obs, mask = m.tr.batch(rows, cfg.joint_noise, m.gen)
-                    x0, t, tc = draw_noise((B, H, A), n_c, cfg.consistency_dt, m.gen, device)
-                    xs.append(x1), os_.append(obs), ms.append(mask)
-                    x0s.append(x0), ts.append(t), tcs.append(tc)
-                stack = torch.stack
-                with autocast:
-                    loss, _ = flow_loss(
-                        net,
-                        ema_net,
-                        stack(xs),
-                        stack(os_),
-                        stack(ms),
-                        stack(x0s),
-                        stack(ts),
-                        stack(tcs),
-                        cfg.consistency_dt,
-                    )
-                loss = loss.float()
-                opt.zero_grad(set_to_none=True)
-                loss.sum().backward()
-                _clip_per_member([params[n] for n in names], 1.0)
-                opt.step()
-                decay = min(cfg.ema_decay, (1 + step) / (10 + step))
-                with torch.no_grad():
-                    for n in names:
-                        ema_params[n].lerp_(params[n], 1.0 - decay)
-                step += 1
-                for m in members:
-                    m.step = step
-                samples += B
-                loss_acc += loss.detach().double().cpu()
-                n_acc += 1
-                bar.update(1)
-                if step % cfg.log_every == 0 or step == end:
-                    now = time.perf_counter()
-                    sps = samples / max(now - t_mark, 1e-9)
-                    last = (loss_acc / n_acc).tolist()
-                    checkpoint_now = step % cfg.checkpoint_every == 0 or step == end
-                    for k, m in enumerate(members):
-                        vals[k] = (
-                            _validate(call, {n: ema_params[n][k] for n in names}, m.va, m.cfg)
-                            if checkpoint_now
-                            else None
-                        )
-                        m.log_rows.append(
-                            [
-                                step,
-                                f"{last[k]:.6f}",
-                                "" if vals[k] is None else f"{vals[k]:.6f}",
-                                f"{lr:.3e}",
-                                f"{sps:.1f}",
-                            ]
-                        )
-                    bar.set_postfix_str(f"loss={sum(last) / K:.4f} sps={sps * K:.0f}")
-                    loss_acc.zero_()
-                    n_acc, samples, t_mark = 0, 0, now
-                if step % cfg.checkpoint_every == 0 or step == end:
-                    save()
-    except KeyboardInterrupt:
-        interrupted = True
-        save()
-    if step == cfg.steps:
-        for m in members:
-            _plot_loss(m.run_dir / "loss.png", m.log_rows)
-    return [
-        TrainResult(m.run_dir, step, last[k], vals[k], sps, n_params, interrupted)
-        for k, m in enumerate(members)
-    ]
+    def postfix(self, last: list[float], sps: float) -> str:
+        K = len(self.members)
+        return f"loss={sum(last) / K:.4f} sps={sps * K:.0f}"
+
+    def finish(self) -> None:
+        pass
 
 
 def _clip_per_member(stacked: list[torch.Tensor], max_norm: float) -> None:
