@@ -26,11 +26,15 @@ def same_file(a: str | Path, b: str | Path) -> bool:
     return a.resolve() == b.resolve()
 
 
-def check_output_path(out: str | Path, inputs: Iterable[str | Path | None]) -> Path:
-    """Refuse an output path that is one of the inputs (it would be overwritten).
+def check_output_path(
+    out: str | Path, inputs: Iterable[str | Path | None], *, force: bool = True
+) -> Path:
+    """Refuse an output path that is one of the inputs (it would be overwritten), a
+    folder, or, with ``force=False`` (a command without ``--force``), an existing file.
 
     Raises:
-        UsageError: if ``out`` is the same file as any of ``inputs`` or an existing folder.
+        UsageError: if ``out`` is the same file as any of ``inputs``, an existing folder,
+            or an existing file that ``force`` does not allow to replace.
     """
     out = Path(out)
     for src in inputs:
@@ -38,6 +42,8 @@ def check_output_path(out: str | Path, inputs: Iterable[str | Path | None]) -> P
             raise UsageError(f"output {out} is the same file as input {src}; choose another path")
     if out.is_dir():
         raise UsageError(f"output {out} is a folder; expected a file path")
+    if not force and out.exists():
+        raise UsageError(f"{out} already exists; pass --force to replace it")
     return out
 
 

@@ -10,45 +10,40 @@ Heavy libraries are imported inside the commands that need them, so ``--help``,
 from __future__ import annotations
 
 import inspect
-import re
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from enum import Enum
 from pathlib import Path
 from typing import Annotated
 
 import typer
-from typer.core import TyperArgument, TyperCommand, TyperGroup
+from typer.core import TyperCommand, TyperGroup
 
 from egospeedup import __version__
 from egospeedup import methods as _registry
 from egospeedup.errors import EgoSpeedupError, UsageError
+from egospeedup.policy.config import TrainConfig
 
-
-class _Argument(TyperArgument):
-    """A positional argument shown as most command lines show one: ``DATA...`` (or
-    ``[RUNS]...`` when optional) in the usage line and ``<path>...`` in the help table,
-    where typer prints ``{data}...`` and ``<list[Path]>``."""
-
-    def _usage_display_name(self) -> str:
-        name = (self.metavar or self.name or "").upper()
-        return (name if self.required else f"[{name}]") + ("..." if self.nargs != 1 else "")
-
-    def display_type_rich(self, ctx) -> str | None:
-        shown = super().display_type_rich(ctx)
-        many = re.fullmatch(r"<list\[(\w+)\]>", shown or "")
-        return f"<{many.group(1).lower()}>..." if many else shown
+try:  # recent typer ships its own click
+    from typer import TyperException as _OptionError
+except ImportError:  # older typer runs on click
+    from click import ClickException as _OptionError
 
 
 class _Help:
-    """What every command's help shares: arguments as :class:`_Argument`, and ``--help``
-    without the ``<bool>`` placeholder that a flag does not take."""
+    """What every command's help shares, through click's public command methods: the
+    usage line names arguments as most command lines do (``DATA...``, ``[RUNS]...`` when
+    optional), and ``--help`` shows no placeholder for a value it does not take."""
 
-    def __init__(self, *args, **kwargs) -> None:
-        super().__init__(*args, **kwargs)
-        for p in self.params:
-            if type(p) is TyperArgument:
-                p.__class__ = _Argument
+    def collect_usage_pieces(self, ctx) -> list[str]:
+        pieces = [self.options_metavar] if self.options_metavar else []
+        for p in self.get_params(ctx):
+            if p.param_type_name != "argument" or getattr(p, "hidden", False):
+                continue
+            name = (p.name or "").upper()
+            name = name if p.required else f"[{name}]"
+            pieces.append(name + ("..." if p.nargs != 1 else ""))
+        return pieces
 
     def get_help_option(self, ctx):
         opt = super().get_help_option(ctx)
@@ -493,6 +488,101 @@ def segment(
         typer.echo(f"warning: {line}", err=True)
 
 
+@app.command("segment-human", cls=_Command)
+def segment_human(
+    keypoints: Annotated[
+        Path,
+        typer.Argument(
+            help="Hand tracks: demo,frame,thumb_x,thumb_y[,thumb_z],index_x,index_y[,index_z] "
+            "[,obj_*][,wrist_*,mcp_*]; one row per frame, empty cells where a track is lost.",
+            show_default=False,
+        ),
+    ],
+    output: Annotated[
+        Path,
+        typer.Option("-o", "--output", help="Phase table to write (CSV).", show_default=False),
+    ],
+    fps: Annotated[
+        float, typer.Option(help="Frame rate of the tracks (Hz), for the lengths in seconds.")
+    ] = 20.0,
+    phase_names: Annotated[
+        str,
+        typer.Option(
+            help="The four phase names, comma-separated, as the robot file's schema names them."
+        ),
+    ] = "approach,grasp,manipulate,release",
+    tolerance: Annotated[
+        float,
+        typer.Option(
+            help="Displacement of the object (or, without obj_*, the hand) after the grasp that "
+            "marks manipulation: metres, or hand sizes with --normalise hand (try 0.1)."
+        ),
+    ] = 0.01,
+    normalise: Annotated[
+        str,
+        typer.Option(
+            help="none: the pinch in the tracks' unit; hand: in hand sizes (wrist to "
+            "middle-finger base; needs wrist_* and mcp_*), for 2-D tracks in pixels."
+        ),
+    ] = "none",
+    median: Annotated[
+        int, typer.Option(help="Frames of the running median against glitches (odd).")
+    ] = 5,
+    debounce: Annotated[
+        int, typer.Option(help="Frames in a row a pinch or motion change must hold.")
+    ] = 3,
+    knee_window: Annotated[
+        int, typer.Option(help="Frames before a crossing searched for the edge's onset.")
+    ] = 20,
+    skip_failed: Annotated[
+        bool,
+        typer.Option(
+            "--skip-failed",
+            help="Leave out demos that cannot be segmented (listed) instead of stopping.",
+            metavar="",
+        ),
+    ] = False,
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace an existing output.", metavar="")
+    ] = False,
+) -> None:
+    """Human phase boundaries from hand (and object) tracks, for `tempo`.
+
+    Grasp starts where the pinch (thumb-index distance) starts closing, manipulation where
+    the object starts moving (without object columns: the hand), release where the pinch
+    starts opening; dropouts are interpolated, glitches removed by a running median.
+    Writes the phase table and OUTPUT.json (config, inputs, per-demo notes).
+    See docs/human-tracks.md for the mapping from MediaPipe, WiLoR and HaMeR outputs.
+
+    Example: egospeedup segment-human data/block/human_keypoints.csv -o human.csv
+    --phase-names approach,grasp,place,release
+    """
+    from egospeedup.segment import degenerate_phases
+    from egospeedup.segment_human import HumanSegmentConfig, phase_summary, segment_human_to_csv
+
+    names = tuple(n.strip() for n in phase_names.split(","))
+    cfg = HumanSegmentConfig(tolerance, median, debounce, knee_window, normalise)
+    seg = segment_human_to_csv(
+        keypoints, output, cfg, names=names, fps=fps, skip_failed=skip_failed, force=force
+    )
+    n = len(seg.boundaries)
+    by_hand = sum(src == "hand" for src in seg.sources.values())
+    summary = phase_summary(seg.boundaries, fps)
+    typer.echo(
+        f"wrote {output} (+ {output.name}.json): {n} demos; phase lengths (s, mean ± sd) "
+        + ", ".join(f"{nm} {m:.2f} ± {sd:.2f}" for nm, (m, sd) in zip(names, summary))
+    )
+    if by_hand:
+        typer.echo(
+            f"manipulation onset from the hand's motion in {by_hand} of {n} demos "
+            "(no object columns)"
+        )
+    for demo, why in seg.failed.items():
+        typer.echo(f"warning: demo {demo!r} left out: {why}", err=True)
+    for line in degenerate_phases(seg.boundaries, list(names)):
+        typer.echo(f"warning: {line}", err=True)
+
+
 @app.command(cls=_Command)
 def collect(
     task: Annotated[TaskName, typer.Option(help="Which task to demonstrate.")],
@@ -550,43 +640,66 @@ def collect(
     )
 
 
-class Backbone(str, Enum):
-    """Velocity network of the policy."""
+def _config_options(cls: type) -> Callable[[Callable], Callable]:
+    """Add one option per field of the dataclass ``cls`` that carries CLI metadata
+    (:func:`egospeedup.policy.config.option`): its flag, help, group, bounds or choices,
+    and the dataclass default. The command receives them as keyword arguments named as
+    the fields. Done through the function's ``__signature__``, the standard way to state a
+    callable's parameters, which typer reads like any signature."""
+    import dataclasses
+    import typing
 
-    mlp = "mlp"
-    dit = "dit"
+    hints = typing.get_type_hints(cls)
+
+    def deco(fn: Callable) -> Callable:
+        sig = inspect.signature(fn, eval_str=True)
+        params = [p for p in sig.parameters.values() if p.kind is not p.VAR_KEYWORD]
+        for f in dataclasses.fields(cls):
+            meta = f.metadata.get("cli")
+            if meta is None:
+                continue
+            default = f.default_factory() if f.default is dataclasses.MISSING else f.default
+            kind = hints[f.name]
+            if meta["choices"]:
+                kind = Enum(
+                    "".join(w.title() for w in f.name.split("_")),
+                    {(c if c.isidentifier() else f"v{c}"): c for c in meta["choices"]},
+                    type=str,
+                )
+                default = kind(default)
+            elif isinstance(default, list):
+                kind, default = kind | None, None
+            shown = default is not None
+            opt = typer.Option(
+                meta["flag"] or "--" + f.name.replace("_", "-"),
+                help=meta["help"],
+                min=meta["min"],
+                max=meta["max"],
+                metavar=meta["metavar"],
+                rich_help_panel=meta["panel"],
+                show_default=shown,
+            )
+            ann = Annotated[kind, opt]
+            params.append(
+                inspect.Parameter(
+                    f.name, inspect.Parameter.KEYWORD_ONLY, default=default, annotation=ann
+                )
+            )
+            fn.__annotations__[f.name] = ann
+        fn.__annotations__.pop("config", None)
+        fn.__signature__ = sig.replace(parameters=params)
+        return fn
+
+    return deco
 
 
-class Device(str, Enum):
-    """Where to train."""
-
-    auto = "auto"
-    cpu = "cpu"
-    cuda = "cuda"
-
-
-class Precision(str, Enum):
-    """Training arithmetic."""
-
-    fp32 = "fp32"
-    bf16 = "bf16"
-
-
-class ObsSpacing(str, Enum):
-    """Spacing of the training observation history (``TrainConfig.obs_spacing``)."""
-
-    one = "1"
-    tempo = "tempo"
-
-
-class ObsInterp(str, Enum):
-    """Placement of a fractional history position (``TrainConfig.obs_interp``)."""
-
-    round = "round"
-    linear = "linear"
+def _field_value(value: object) -> object:
+    """An option's value as the config field holds it (an Enum choice as its string)."""
+    return value.value if isinstance(value, Enum) else value
 
 
 @app.command(cls=_Command)
+@_config_options(TrainConfig)
 def train(
     ctx: typer.Context,
     data: Annotated[
@@ -606,8 +719,6 @@ def train(
             show_default=False,
         ),
     ],
-    steps: Annotated[int, typer.Option(min=1, help="Optimiser steps.")] = 6_000,
-    batch_size: Annotated[int, typer.Option(min=1, help="Samples per step (paper: 64).")] = 256,
     seed: Annotated[
         list[int] | None,
         typer.Option(
@@ -615,88 +726,6 @@ def train(
             metavar="<int>",
             help="Seed of the split, initialisation, batches and noise; repeat it to train one "
             "policy per seed in one process (OUTPUT/seed<k>/).  \\[default: 0]",
-            show_default=False,
-        ),
-    ] = None,
-    device: Annotated[Device, typer.Option(help="auto picks cuda when present.")] = Device.auto,
-    precision: Annotated[
-        Precision,
-        typer.Option(
-            help="Training arithmetic: bf16 autocasts the network passes (faster on CPUs with "
-            "AMX or AVX-512 BF16; weights and loss stay float32)."
-        ),
-    ] = Precision.fp32,
-    obs_keys: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--obs-keys",
-            metavar="<key>",
-            help="Observation keys (repeat the option).  \\[default: all 1-D-per-step obs]",
-            show_default=False,
-        ),
-    ] = None,
-    backbone: Annotated[
-        Backbone,
-        typer.Option(
-            help="Velocity network: dit (as the paper's DiTX) or mlp (faster, less precise)."
-        ),
-    ] = Backbone.dit,
-    checkpoint_every: Annotated[
-        int, typer.Option(min=1, help="Save a checkpoint every K steps.")
-    ] = 1000,
-    threads: Annotated[int, typer.Option(min=1, help="torch CPU threads (in all).")] = 2,
-    jobs: Annotated[
-        int,
-        typer.Option(
-            min=1,
-            help="Processes to split several policies over, side by side (each gets "
-            "threads/jobs threads; on a small CPU two 1-thread processes outrun one).",
-        ),
-    ] = 1,
-    obs_steps: Annotated[
-        int, typer.Option(min=1, help="Observation history length (paper: 2).")
-    ] = 2,
-    obs_spacing: Annotated[
-        ObsSpacing,
-        typer.Option(
-            help="Observation history in training: 1 = consecutive recorded steps (paper); "
-            "tempo = k steps back at t - k*v, v the sample's tempo, as the retimed robot sees "
-            "it at deployment."
-        ),
-    ] = ObsSpacing.one,
-    obs_interp: Annotated[
-        ObsInterp,
-        typer.Option(
-            help="With --obs-spacing tempo: round to the nearest recorded step, or linear blend."
-        ),
-    ] = ObsInterp.round,
-    lr: Annotated[
-        float,
-        typer.Option(min=0.0, help="Peak learning rate (paper: 1e-4, for a far larger model)."),
-    ] = 1e-3,
-    lr_final: Annotated[
-        float, typer.Option(min=0.0, help="Final learning rate of the cosine decay (paper: 1e-5).")
-    ] = 1e-4,
-    consistency: Annotated[
-        float,
-        typer.Option(
-            min=0.0,
-            max=1.0,
-            help="Share of each batch on ManiFlow's consistency objective (0: off).",
-        ),
-    ] = 0.0,
-    joint_noise: Annotated[
-        float,
-        typer.Option(
-            min=0.0, help="Training noise (rad) on the observed joints, targets kept (0: off)."
-        ),
-    ] = 0.0,
-    horizon: Annotated[
-        int | None,
-        typer.Option(
-            min=1,
-            help="Chunk length H for plain robot files (a retimed file's chunks fix it); "
-            "DemoSpeedup's proxy uses 32.  \\[default: 16]",
             show_default=False,
         ),
     ] = None,
@@ -708,6 +737,7 @@ def train(
             help="SpeedAug-prior: each sample's chunk at a tempo v ~ U[LO, HI] drawn per "
             "sample, no speed input (paper: 1:3; plain robot file).",
             show_default=False,
+            rich_help_panel="Method",
         ),
     ] = None,
     autospeed: Annotated[
@@ -718,8 +748,18 @@ def train(
             help="AutoSpeed: candidate tempos LO..HI (step 0.1, below 1 allowed), targets "
             "selected per sample in training (paper: 0.8:2.2; plain robot file; dit).",
             show_default=False,
+            rich_help_panel="Method",
         ),
     ] = None,
+    jobs: Annotated[
+        int,
+        typer.Option(
+            min=1,
+            help="Processes to split several policies over, side by side (each gets "
+            "threads/jobs threads; on a small CPU two 1-thread processes outrun one).",
+            rich_help_panel="Machine",
+        ),
+    ] = 1,
     resume: Annotated[
         bool,
         typer.Option(
@@ -735,6 +775,7 @@ def train(
             metavar="",
         ),
     ] = False,
+    **config: object,
 ) -> None:
     """Train the flow-matching action-chunk policy (compact ManiFlow) on robot files.
 
@@ -747,7 +788,7 @@ def train(
 
     Example: egospeedup train retimed.h5 -o runs/egospeedup --seed 0 --seed 1
     """
-    from egospeedup.policy.config import TrainConfig, parse_tempo_range
+    from egospeedup.policy.config import parse_tempo_range
     from egospeedup.policy.train import MemberSpec, train_jobs
 
     aug = parse_tempo_range(speed_aug, "--speed-aug") if speed_aug is not None else None
@@ -755,7 +796,7 @@ def train(
     if aug and auto:
         raise UsageError("--speed-aug and --autospeed are different methods; give one")
 
-    given = frozenset(_TRAIN_FIELDS.get(n, n) for n in ctx.params if _given(ctx, n))
+    given = frozenset(n for n in ctx.params if _given(ctx, n))
     seeds = list(dict.fromkeys(seed or [0]))
     stems = [d.stem for d in data]
     if len(set(stems)) < len(stems):
@@ -765,27 +806,9 @@ def train(
         base = output / d.stem if len(data) > 1 else output
         for s in seeds:
             run = base / f"seed{s}" if len(seeds) > 1 or seed_dirs else base
-            cfg = TrainConfig(
-                steps=steps,
-                batch_size=batch_size,
-                seed=s,
-                device=device.value,
-                precision=precision.value,
-                obs_keys=list(obs_keys or []),
-                backbone=backbone.value,
-                checkpoint_every=checkpoint_every,
-                threads=threads,
-                obs_steps=obs_steps,
-                obs_spacing=obs_spacing.value,
-                obs_interp=obs_interp.value,
-                joint_noise=joint_noise,
-                consistency_fraction=consistency,
-                lr=lr,
-                lr_final=lr_final,
-                horizon=horizon,
-                speed_aug=aug,
-                autospeed=auto,
-            )
+            kw = {k: _field_value(v) for k, v in config.items()}
+            kw["obs_keys"] = list(kw["obs_keys"] or [])
+            cfg = TrainConfig(**kw, seed=s, speed_aug=aug, autospeed=auto)
             specs.append(MemberSpec(d, run, cfg, explicit=given))
     results = train_jobs(specs, jobs, resume=resume, progress=True)
     if results[0].interrupted:
@@ -809,9 +832,6 @@ def train(
     )
 
 
-_TRAIN_FIELDS = {"consistency": "consistency_fraction"}
-
-
 def _default_eval_dir(task: str) -> Path:
     """``out/eval/<task>-<date>-<time>/``: where ``eval`` writes without ``-o``."""
     import time
@@ -822,9 +842,6 @@ def _default_eval_dir(task: str) -> Path:
 def _given(ctx: typer.Context, name: str) -> bool:
     """Whether option ``name`` was given on the command line (not left at its default)."""
     return getattr(ctx.get_parameter_source(name), "name", "") == "COMMANDLINE"
-
-
-"""`train` options whose TrainConfig field has another name (the rest share it)."""
 
 
 @app.command("eval", cls=_Command)
@@ -996,7 +1013,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except EgoSpeedupError as exc:
         _fail(prog, str(exc))
         return exc.exit_code
-    except typer.TyperException as exc:  # option parsing (click's ClickException)
+    except _OptionError as exc:  # option parsing (click's ClickException)
         if type(exc).__name__ == "NoArgsIsHelpError":
             typer.echo(exc.format_message())
             return 0

@@ -80,6 +80,13 @@ def test_collect_writes_the_contract(collected):
         assert json.loads(g.attrs["config"])["turns"]
     human = read_phase_table(collected / "human.csv")
     assert len(human.demos) == 3 and human.phase_names == idx.phase_names
+    # the hand tracker's view of the same demonstrations: segment-human finds the phases
+    from egospeedup.segment_human import segment_keypoints
+
+    seg = segment_keypoints(collected / "human_keypoints.csv")
+    assert list(seg.boundaries) == list(human.boundaries)
+    for demo, b in human.boundaries.items():
+        assert np.abs(seg.boundaries[demo] - b).max() <= 2, demo
 
 
 def test_collect_is_reproducible(collected, tmp_path, cli):

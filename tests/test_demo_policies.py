@@ -32,6 +32,12 @@ def test_a_shipped_policy_is_the_tracked_seed0_checkpoint(label):
 
 
 def test_the_shipped_policies_give_the_tracked_trials(tmp_path, cli):
+    """Trial for trial on the CPU model that recorded them. On another CPU model torch's
+    float32 kernels round differently (other vector units), and a closed loop carries a
+    last-bit difference into a slightly different trajectory: there the outcomes must
+    agree and the times stay within a second."""
+    from egospeedup.provenance import cpu_model
+
     rc, _, err = cli(
         "eval", *(POLICIES / m for m in SHIPPED), "--task", "block", "--trials", 2,
         "-o", tmp_path / "ev",
@@ -39,16 +45,20 @@ def test_the_shipped_policies_give_the_tracked_trials(tmp_path, cli):
     assert rc == 0, err
     got = json.loads((tmp_path / "ev" / "eval.json").read_text())["trials"]
     for label in SHIPPED:
+        tracked = _tracked(label)
+        same_cpu = tracked["provenance"].get("host_cpu") == cpu_model()
         want = {
             (t["config"], t["seed"]): t
-            for t in _tracked(label)["trials"]
+            for t in tracked["trials"]
             if t["member"] == 0  # the seed-0 run
         }
         for t in (t for t in got if t["run"] == label):
             w = want[(t["config"], t["seed"])]
-            assert (t["success"], t["time"], t["steps"], t["failure"]) == (
-                w["success"], w["time"], w["steps"], w["failure"]
-            ), (label, t["config"])  # fmt: skip
+            assert (t["success"], t["failure"]) == (w["success"], w["failure"]), (label, t)
+            if same_cpu:
+                assert (t["time"], t["steps"]) == (w["time"], w["steps"]), (label, t["config"])
+            elif t["success"]:
+                assert abs(t["time"] - w["time"]) <= 1.0, (label, t["config"])
 
 
 def test_an_exported_policy_cannot_be_resumed(tmp_path, cli):

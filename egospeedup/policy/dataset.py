@@ -16,6 +16,7 @@ import numpy as np
 
 from egospeedup.episodes import episode_names, open_robot_file, read_actions
 from egospeedup.errors import InputError, UsageError
+from egospeedup.policy.config import OBS_INTERPS, OBS_SPACINGS  # noqa: F401 (re-exported)
 from egospeedup.retime import DEFAULT_HORIZON, retime_chunks
 
 
@@ -78,14 +79,6 @@ def history_indices(length: int, obs_steps: int) -> np.ndarray:
     a T-step episode: ``[t - S + 1, ..., t]``, the first step repeated before the start."""
     t = np.arange(length)
     return np.stack([np.maximum(t - (obs_steps - 1 - s), 0) for s in range(obs_steps)], axis=1)
-
-
-OBS_SPACINGS = ("1", "tempo")
-"""``--obs-spacing``: ``1`` (the paper's: consecutive recorded steps) or ``tempo`` (the
-steps the retimed robot will see at deployment, :func:`spaced_history`)."""
-OBS_INTERPS = ("round", "linear")
-"""How :func:`spaced_history` places a fractional position: the nearest recorded step, or
-a linear blend of the two around it."""
 
 
 def spaced_history(

@@ -45,8 +45,6 @@ from egospeedup.policy.checkpoint import (
 )
 from egospeedup.policy.config import TrainConfig
 from egospeedup.policy.dataset import (
-    OBS_INTERPS,
-    OBS_SPACINGS,
     ChunkData,
     load_chunk_data,
     spaced_history,
@@ -118,7 +116,7 @@ class MemberSpec:
 
     ``explicit``: the config fields the caller set (the CLI passes the options given on
     the command line); on ``--resume`` only those are checked against the saved run. None
-    (a library call): every field that differs from the default counts as set."""
+    (a library call): every field is the caller's and is checked."""
 
     data_path: Path
     run_dir: Path
@@ -381,25 +379,8 @@ def _check_specs(specs: list[MemberSpec], resume: bool) -> list[MemberSpec]:
             if p.is_file():
                 raise UsageError(f"-o {p} is a file; a run goes into a folder")
     first = specs[0].cfg
-    if first.steps < 1 or first.batch_size < 1:
-        raise UsageError("--steps and --batch-size must be >= 1")
-    if first.precision not in ("fp32", "bf16"):
-        raise UsageError(f"--precision {first.precision!r}: expected fp32 or bf16")
-    if first.obs_spacing not in OBS_SPACINGS:
-        raise UsageError(
-            f"--obs-spacing {first.obs_spacing!r}: expected one of {', '.join(OBS_SPACINGS)}"
-        )
-    if first.obs_interp not in OBS_INTERPS:
-        raise UsageError(
-            f"--obs-interp {first.obs_interp!r}: expected one of {', '.join(OBS_INTERPS)}"
-        )
-    if first.obs_spacing == "tempo" and first.autospeed is not None:
-        raise UsageError(
-            "--obs-spacing tempo is not available with --autospeed: its tempo is selected from "
-            "the network's predictions on the observation history itself"
-        )
-    if first.precision != "fp32" and first.autospeed is not None:
-        raise UsageError("--precision bf16 applies to plain training; --autospeed trains in fp32")
+    for s in specs:
+        s.cfg.check()
     dirs = [s.run_dir.resolve() for s in specs]
     if len(set(dirs)) < len(dirs):
         raise UsageError("two policies of this command would write the same run folder")
@@ -455,10 +436,9 @@ def _check_specs(specs: list[MemberSpec], resume: bool) -> list[MemberSpec]:
 
 def _explicit(spec: MemberSpec, field: str) -> bool:
     """Whether ``field`` of a resumed member was set by the caller: named in
-    ``spec.explicit``, or, for a library call without it, not left at its default."""
-    if spec.explicit is not None:
-        return field in spec.explicit
-    return getattr(spec.cfg, field) != getattr(TrainConfig(), field)
+    ``spec.explicit`` (the CLI: the options given on its command line), or, for a library
+    call without it, every field (the config given is the run's)."""
+    return spec.explicit is None or field in spec.explicit
 
 
 def train(

@@ -83,7 +83,7 @@ def _human_attempt(hand: HandEnv, ss: np.random.SeedSequence) -> tuple[str, np.n
         )
     except SegmentationError:
         return "human_unsegmented", None
-    return "ok", b
+    return "ok", (b, ep.obs["tracks"])
 
 
 _WORKER: dict = {}
@@ -172,10 +172,10 @@ def collect(
         raise UsageError(
             f"-o {out_dir} is a file; collect writes robot.h5 and human.csv into a folder"
         )
-    held = [n for n in ("robot.h5", "human.csv") if (out_dir / n).exists()]
+    held = [n for n in ("robot.h5", "human.csv", KEYPOINTS) if (out_dir / n).exists()]
     if held and not overwrite:
         raise UsageError(
-            f"{out_dir} already holds {' and '.join(held)}; pass --overwrite to replace them or "
+            f"{out_dir} already holds {', '.join(held)}; pass --overwrite to replace them or "
             "choose another folder"
         )
     root = np.random.SeedSequence(seed)
@@ -207,7 +207,7 @@ def collect(
         f"demo_{i}": {"ep": rec["ep"], "boundaries": rec["boundaries"], "attempt": a}
         for i, (rec, a) in enumerate(robot)
     }
-    human = {f"human_{i}": b for i, (b, _) in enumerate(human_runs)}
+    human = {f"human_{i}": b for i, ((b, _), _) in enumerate(human_runs)}
     summary = CollectSummary(
         robot_path=out_dir / "robot.h5",
         human_path=out_dir / "human.csv",
@@ -220,7 +220,28 @@ def collect(
     )
     _write_robot(summary.robot_path, task, seed, episodes, summary)
     write_phase_table(summary.human_path, human, TASKS[task].phase_names)
+    write_human_tracks(out_dir / KEYPOINTS, [tr for (_, tr), _ in human_runs])
     return summary
+
+
+KEYPOINTS = "human_keypoints.csv"
+"""What a hand tracker would have recorded of the human demonstrations (``segment-human``)."""
+
+
+def write_human_tracks(path: Path, tracks: list[np.ndarray]) -> Path:
+    """``human_keypoints.csv``: per human demonstration (``human_<i>``, as in human.csv)
+    and recorded frame, the two fingertips as ``thumb_*``/``index_*`` and the object's
+    centre as ``obj_*`` (m, 0.01 mm resolution)."""
+    from egospeedup.segment_human import Tracks, write_keypoints
+
+    out = {}
+    for i, tr in enumerate(tracks):
+        tr = np.asarray(tr, dtype=np.float64)
+        out[f"human_{i}"] = Tracks(
+            np.arange(len(tr)),
+            {"thumb": tr[:, 0:3], "index": tr[:, 3:6], "obj": tr[:, 6:9]},
+        )
+    return write_keypoints(path, out)
 
 
 def env_args(task: str, seed: int) -> dict:

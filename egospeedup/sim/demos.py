@@ -282,6 +282,15 @@ class HandEnv:
         self.tcp_site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, C.TCP_SITE)
         task.bind(self.model)
         self.sim_dt = float(self.model.opt.timestep)
+        self.pads = [self.model.geom(f"{n}_pad").id for n in C.FINGER_JOINTS]
+
+    def tracks(self) -> NDArray:
+        """(9,) what a hand tracker records of this frame (m): the two fingertip pads
+        (the "thumb" and "index"), then the manipulated object's centre."""
+        d = self.data
+        return np.concatenate(
+            [d.geom_xpos[self.pads[0]], d.geom_xpos[self.pads[1]], self.task.object_point(d)]
+        )
 
     def set_pose(self, tcp: NDArray, yaw: float) -> None:
         r = down_rotation(yaw)
@@ -337,7 +346,7 @@ def run_human_demo(hand: HandEnv, config: dict) -> Episode:
     rec_every = round(C.HUMAN_DT / hand.sim_dt)
     monitor = task.monitor(d)
     pos, yaw, grip = np.array(config["tcp_start"], dtype=float), 0.0, 0.0
-    grips, objs = [], []
+    grips, objs, tracks = [], [], []
     key = task.motion_key()
     step = 0
 
@@ -346,6 +355,7 @@ def run_human_demo(hand: HandEnv, config: dict) -> Episode:
         if step % rec_every == 0:
             grips.append(g)
             objs.append(task.object_obs(d)[key])
+            tracks.append(hand.tracks())
             monitor.update()
         hand.set_pose(p, y)
         target = (1.0 - g) * C.GRIPPER_STROKE / 2
@@ -367,5 +377,5 @@ def run_human_demo(hand: HandEnv, config: dict) -> Episode:
             advance(p0 + s[k] * (target - p0), y0 + s[k] * (wp.yaw - y0), grip)
         pos, yaw = target, wp.yaw
     success, failure = monitor.outcome()
-    obs = {"gripper_cmd": np.asarray(grips), key: np.asarray(objs)}
+    obs = {"gripper_cmd": np.asarray(grips), key: np.asarray(objs), "tracks": np.asarray(tracks)}
     return Episode(obs, None, np.asarray(grips)[:, None], None, success, failure, config)

@@ -191,6 +191,11 @@ class BlockTask:
     def motion_key(self) -> str:
         return "block_poses"
 
+    def object_point(self, data: mujoco.MjData) -> NDArray:
+        """(3,) the manipulated object's centre, as a tracker would follow it: the base
+        block (the one the gripper takes)."""
+        return data.xpos[self.body["base_block"]].copy()
+
     # plan for the demonstrators
     def plan(self, config: dict, data: mujoco.MjData) -> list[Waypoint]:
         x, y = config["block_xy"]
@@ -407,6 +412,11 @@ class RopeTask:
 
     def motion_key(self) -> str:
         return "rope_keypoints"
+
+    def object_point(self, data: mujoco.MjData) -> NDArray:
+        """(3,) the manipulated part's centre, as a tracker would follow it: the grasp
+        point (middle of segment ``GRASP_SEGMENT``)."""
+        return self.grasp_point(self.keypoints(data))
 
     def end_to_end(self, data: mujoco.MjData) -> float:
         kp = self.keypoints(data)
