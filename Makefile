@@ -15,6 +15,9 @@ install: $(STAMP)
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[dev]'
+	# robomimic's loader for the interop test, without its own requirements (torchvision,
+	# tensorboard, egl_probe): its SequenceDataset needs only torch, h5py, tqdm, termcolor
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps robomimic==0.3.0
 	touch $(STAMP)
 
 test: install
@@ -45,10 +48,10 @@ POLICIES := data/policies/block
 demo: install
 	@mkdir -p $(OUT)
 	@date +%s > $(OUT)/.t0
-	$(BIN)/egospeedup tempo data/block/robot.h5 data/block/human.csv -o $(OUT)/tempo.csv --plot $(OUT)/tempo.png
-	$(BIN)/egospeedup retime data/block/robot.h5 --tempo $(OUT)/tempo.csv -o $(OUT)/egospeedup.h5
-	$(BIN)/egospeedup eval --task block --replay $(OUT)/egospeedup.h5 --episodes 10 --action-steps 8 -o $(OUT)/replay_egospeedup
-	$(BIN)/egospeedup eval $(POLICIES)/nominal $(POLICIES)/egospeedup $(POLICIES)/egospeedup_obs --task block --trials $(DEMO_TRIALS) --workers 2 -o $(OUT)/eval --video $(VIDEO)
+	$(BIN)/egospeedup tempo data/block/robot.h5 data/block/human.csv -o $(OUT)/tempo.csv --plot $(OUT)/tempo.png --force
+	$(BIN)/egospeedup retime data/block/robot.h5 --tempo $(OUT)/tempo.csv -o $(OUT)/egospeedup.h5 --force
+	$(BIN)/egospeedup eval --task block --replay $(OUT)/egospeedup.h5 --episodes 10 --action-steps 8 -o $(OUT)/replay_egospeedup --force
+	$(BIN)/egospeedup eval $(POLICIES)/nominal $(POLICIES)/egospeedup $(POLICIES)/egospeedup_obs --task block --trials $(DEMO_TRIALS) --workers 2 -o $(OUT)/eval --video $(VIDEO) --force
 	rm -rf $(OUT)/smoke_run
 	@echo "smoke run: $(DEMO_SMOKE_STEPS) training steps to show train working (not a policy to evaluate)"
 	$(BIN)/egospeedup train $(OUT)/egospeedup.h5 -o $(OUT)/smoke_run --steps $(DEMO_SMOKE_STEPS) --threads 2
@@ -60,14 +63,14 @@ DEMO_STEPS ?= 3000
 # each) on a small budget, then evaluated on the same paired trials.
 demo-train: install
 	@mkdir -p $(OUT)/train
-	$(BIN)/egospeedup tempo data/block/robot.h5 data/block/human.csv -o $(OUT)/train/tempo.csv
-	$(BIN)/egospeedup retime data/block/robot.h5 --tempo $(OUT)/train/tempo.csv -o $(OUT)/train/egospeedup.h5
-	$(BIN)/egospeedup retime data/block/robot.h5 --factor 1 -o $(OUT)/train/nominal.h5
+	$(BIN)/egospeedup tempo data/block/robot.h5 data/block/human.csv -o $(OUT)/train/tempo.csv --force
+	$(BIN)/egospeedup retime data/block/robot.h5 --tempo $(OUT)/train/tempo.csv -o $(OUT)/train/egospeedup.h5 --force
+	$(BIN)/egospeedup retime data/block/robot.h5 --factor 1 -o $(OUT)/train/nominal.h5 --force
 	rm -rf $(OUT)/train/runs
 	$(BIN)/egospeedup train $(OUT)/train/nominal.h5 -o $(OUT)/train/runs/nominal --steps $(DEMO_STEPS) --threads 1 & p1=$$!; \
 	$(BIN)/egospeedup train $(OUT)/train/egospeedup.h5 -o $(OUT)/train/runs/egospeedup --steps $(DEMO_STEPS) --threads 1 & p2=$$!; \
 	wait $$p1 && wait $$p2
-	$(BIN)/egospeedup eval $(OUT)/train/runs/nominal $(OUT)/train/runs/egospeedup --task block --trials $(DEMO_TRIALS) --workers 2 -o $(OUT)/train/eval
+	$(BIN)/egospeedup eval $(OUT)/train/runs/nominal $(OUT)/train/runs/egospeedup --task block --trials $(DEMO_TRIALS) --workers 2 -o $(OUT)/train/eval --force
 
 # The shipped demo policies (inference-only copies of the seed-0 runs of the diagnosis).
 demo-policies: install
@@ -92,13 +95,13 @@ experiment: install
 	@test -n "$(STEPS)" || exit 2
 	@mkdir -p $(RUNS)
 	@date +%s > $(RUNS)/.t0
-	$(BIN)/egospeedup tempo data/$(TASK)/robot.h5 data/$(TASK)/human.csv -o $(RUNS)/tempo.csv --plot $(RUNS)/tempo.png
-	$(BIN)/egospeedup retime data/$(TASK)/robot.h5 --factor 1 -o $(RUNS)/nominal.h5
-	$(BIN)/egospeedup retime data/$(TASK)/robot.h5 --factor 2 -o $(RUNS)/global2x.h5
-	$(BIN)/egospeedup retime data/$(TASK)/robot.h5 --tempo $(RUNS)/tempo.csv -o $(RUNS)/egospeedup.h5
+	$(BIN)/egospeedup tempo data/$(TASK)/robot.h5 data/$(TASK)/human.csv -o $(RUNS)/tempo.csv --plot $(RUNS)/tempo.png --force
+	$(BIN)/egospeedup retime data/$(TASK)/robot.h5 --factor 1 -o $(RUNS)/nominal.h5 --force
+	$(BIN)/egospeedup retime data/$(TASK)/robot.h5 --factor 2 -o $(RUNS)/global2x.h5 --force
+	$(BIN)/egospeedup retime data/$(TASK)/robot.h5 --tempo $(RUNS)/tempo.csv -o $(RUNS)/egospeedup.h5 --force
 	rm -rf $(RUNS)/policies
 	$(BIN)/egospeedup train $(RUNS)/nominal.h5 $(RUNS)/global2x.h5 $(RUNS)/egospeedup.h5 -o $(RUNS)/policies --steps $(STEPS) $(SEEDS) --jobs $(JOBS) --threads $(JOBS)
-	$(BIN)/egospeedup eval $(RUNS)/policies/nominal $(RUNS)/policies/global2x $(RUNS)/policies/egospeedup --task $(TASK) --trials $(TRIALS) --workers 2 -o $(RUNS)/eval --video $(VIDEO)
+	$(BIN)/egospeedup eval $(RUNS)/policies/nominal $(RUNS)/policies/global2x $(RUNS)/policies/egospeedup --task $(TASK) --trials $(TRIALS) --workers 2 -o $(RUNS)/eval --video $(VIDEO) --force
 	@echo "make experiment TASK=$(TASK): $$(( $$(date +%s) - $$(cat $(RUNS)/.t0) )) s"
 
 # The Block grasp diagnosis (docs/diagnosis.md): every intervention against EgoSpeedUp,
@@ -113,8 +116,8 @@ docs: install
 
 example: install
 	@mkdir -p $(OUT)/example
-	$(BIN)/egospeedup tempo data/example/robot.h5 data/example/human.csv -o $(OUT)/example/tempo.csv --plot $(OUT)/example/tempo.png
-	$(BIN)/egospeedup retime data/example/robot.h5 --tempo $(OUT)/example/tempo.csv -o $(OUT)/example/retimed.h5
+	$(BIN)/egospeedup tempo data/example/robot.h5 data/example/human.csv -o $(OUT)/example/tempo.csv --plot $(OUT)/example/tempo.png --force
+	$(BIN)/egospeedup retime data/example/robot.h5 --tempo $(OUT)/example/tempo.csv -o $(OUT)/example/retimed.h5 --force
 
 bench: install
 	$(PY) bench/bench_retime.py
@@ -134,8 +137,8 @@ data: install
 lerobot-example: example
 	rm -rf $(OUT)/lerobot && mkdir -p $(OUT)/lerobot
 	$(BIN)/egospeedup export-lerobot $(OUT)/example/retimed.h5 -o $(OUT)/lerobot/example_fast
-	$(BIN)/egospeedup import-lerobot $(OUT)/lerobot/example_fast -o $(OUT)/lerobot/imported.h5
-	$(BIN)/egospeedup segment $(OUT)/lerobot/imported.h5 --onset motion -o $(OUT)/lerobot/phases.csv
+	$(BIN)/egospeedup import-lerobot $(OUT)/lerobot/example_fast -o $(OUT)/lerobot/imported.h5 --force
+	$(BIN)/egospeedup segment $(OUT)/lerobot/imported.h5 --onset motion -o $(OUT)/lerobot/phases.csv --force
 
 example-data: install
 	$(PY) -m egospeedup.synthetic data/example

@@ -63,10 +63,10 @@ text = render(["training file", "K", "window", "succ.", "mean (s)", *kinds], row
 (out / "report" / "replay.md").write_text(text, encoding="utf-8")
 print(f"wrote {out / 'report' / 'replay.md'}")
 PY
-  $EXE report "$OUT"/eval/* -o "$OUT/report" --against egospeedup >/dev/null
+  $EXE report "$OUT"/eval/* -o "$OUT/report" --against egospeedup --force >/dev/null
   echo "wrote $OUT/report/ (against_egospeedup.md, grasp.md, table1.md, ...)"
   if [[ -d "$OUT/eval3" ]]; then  # the third training seed of the main comparison
-    $EXE report "$OUT"/eval3/* -o "$OUT/report3" --against egospeedup >/dev/null
+    $EXE report "$OUT"/eval3/* -o "$OUT/report3" --against egospeedup --force >/dev/null
     echo "wrote $OUT/report3/"
   fi
   exit 0

@@ -116,6 +116,25 @@ RobotPhases = Annotated[
         show_default=False,
     ),
 ]
+Force = Annotated[
+    bool,
+    typer.Option("--force", help="Replace outputs that already exist.", metavar=""),
+]
+
+
+def _refuse_existing(force: bool, *paths: Path | None, inputs: Sequence[Path | None] = ()) -> None:
+    """Refuse to replace an existing output without --force (one line naming it). An
+    output that is one of ``inputs`` is left to the library's sharper message."""
+    if force:
+        return
+    from egospeedup.atomic import same_file
+
+    for p in paths:
+        if p is None or not p.exists():
+            continue
+        if any(i is not None and same_file(p, i) for i in inputs):
+            continue
+        raise UsageError(f"{p} already exists; pass --force to replace it")
 
 
 class Window(str, Enum):
@@ -199,6 +218,7 @@ def tempo(
             min=1, help="Episodes in the --plot figure.  \\[default: 4]", show_default=False
         ),
     ] = None,
+    force: Force = False,
 ) -> None:
     """Estimate phase-wise target tempo factors from human demonstrations.
 
@@ -208,6 +228,13 @@ def tempo(
 
     Example: egospeedup tempo data/example/robot.h5 data/example/human.csv -o tempo.csv
     """
+    _refuse_existing(
+        force,
+        output,
+        output.with_name(output.name + ".json"),
+        plot,
+        inputs=[robot, human, robot_phases],
+    )
     from egospeedup.atomic import check_output_path
     from egospeedup.display import format_table
     from egospeedup.tempotable import (
@@ -316,7 +343,18 @@ def retime(
             "boundary instead of jumping (0: Eq. 7's jump, paper).",
         ),
     ] = 0.0,
+    resample: Annotated[
+        bool,
+        typer.Option(
+            "--resample",
+            help="With --tempo or --factor: write an ordinary robomimic-layout file resampled "
+            "at the tempo (actions, obs, next_obs, dones, rewards at s + v(s)) for one-step "
+            "trainers, instead of adding action_chunks.",
+            metavar="",
+        ),
+    ] = False,
     robot_phases: RobotPhases = None,
+    force: Force = False,
 ) -> None:
     """Build retimed action chunks for behaviour cloning.
 
@@ -328,8 +366,26 @@ def retime(
 
     Example: egospeedup retime data/example/robot.h5 --tempo tempo.csv -o retimed.h5
     """
+    _refuse_existing(force, output, inputs=[robot, tempo, labels, robot_phases])
     from egospeedup.retime import retime_file
 
+    if resample:
+        from egospeedup.resample import resample_file
+
+        if labels is not None or link or window != Window.start or horizon != 16:
+            raise UsageError(
+                "--resample takes --tempo or --factor (and --ramp); --labels, --link, --window "
+                "and --horizon shape action chunks, which a resampled file does not have"
+            )
+        r = resample_file(
+            robot, output, tempo_path=tempo, factor=factor, robot_phases_path=robot_phases,
+            ramp=ramp, progress=True,
+        )  # fmt: skip
+        typer.echo(
+            f"wrote {output}: {r['episodes']} episodes resampled, {r['steps_in']} recorded steps "
+            f"-> {r['instants']} (mean step {r['mean_step']:.2f})"
+        )
+        return
     if labels is None and (precise_factor != 2 or casual_factor != 4):
         raise UsageError("--precise-factor and --casual-factor apply only with --labels")
     s = retime_file(
@@ -387,6 +443,7 @@ def entropy(
             help="Also draw the entropy and labels of a few episodes.", show_default=False
         ),
     ] = None,
+    force: Force = False,
 ) -> None:
     """Label every step precise or casual from a proxy policy's action entropy (DemoSpeedup).
 
@@ -397,6 +454,7 @@ def entropy(
 
     Example: egospeedup entropy runs/proxy data/block/robot.h5 -o labels.csv
     """
+    _refuse_existing(force, output, plot, inputs=[robot])
     from egospeedup.demospeedup import entropy_file
 
     if plot is not None:
@@ -456,6 +514,7 @@ def segment(
             "(the first the file has)."
         ),
     ] = "auto",
+    force: Force = False,
 ) -> None:
     """Segment robot episodes into four phases: approach, grasp, manipulation, release.
 
@@ -465,6 +524,7 @@ def segment(
 
     Example: egospeedup segment data/block/robot.h5 -o phases.csv
     """
+    _refuse_existing(force, output, inputs=[robot])
     from egospeedup.segment import degenerate_phases, phase_names_of, segment_to_csv
 
     b, used = segment_to_csv(
@@ -938,6 +998,7 @@ def eval_(
             metavar="",
         ),
     ] = False,
+    force: Force = False,
 ) -> None:
     """Evaluate in the MuJoCo UR5e simulation: success rate, execution time, speedup.
 
@@ -949,6 +1010,7 @@ def eval_(
 
     Example: egospeedup eval runs/nominal runs/egospeedup --task block --trials 20 -o report
     """
+    _refuse_existing(force, output / "eval.json" if output is not None else None)
     if replay is not None:
         if runs:
             raise UsageError("give either RUN_DIRs or --replay, not both")
@@ -1045,6 +1107,7 @@ def import_lerobot_(
             "--images", help="Also decode the camera features into uint8 obs/<camera>.", metavar=""
         ),
     ] = False,
+    force: Force = False,
 ) -> None:
     """Convert a LeRobot dataset into a robot file (one /data/demo_<episode_index> each).
 
@@ -1053,6 +1116,7 @@ def import_lerobot_(
 
     Example: egospeedup import-lerobot ~/so101_pick -o robot.h5
     """
+    _refuse_existing(force, output)
     from egospeedup.lerobot import import_lerobot
 
     s = import_lerobot(dataset, output, images=images, progress=True)
@@ -1199,6 +1263,7 @@ def report(
             show_default=False,
         ),
     ] = None,
+    force: Force = False,
 ) -> None:
     """Build the paper's tables and figures from finished evaluations, re-running nothing.
 
@@ -1211,6 +1276,7 @@ def report(
 
     Example: egospeedup report runs/paper/*/eval/* -o out/report
     """
+    _refuse_existing(force, output / "table1.md")
     from egospeedup.eval.report import write_report
 
     written = write_report(

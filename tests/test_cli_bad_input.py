@@ -93,8 +93,9 @@ TEMPO_CASES = {
 
 def _run_and_check(cli, tmp_path, argv, out: Path, where: str, existing: bool, out_is_input=False):
     before = out.read_bytes() if out_is_input else None
-    if existing:
+    if existing:  # with --force: a command that fails still leaves the old output whole
         out.write_text("previous contents")
+        argv = [*argv, "--force"]
     rc, _stdout, err = cli(*argv)
     lines = err.strip().splitlines()
     assert rc != 0
@@ -130,7 +131,7 @@ def test_tempo_bad_input(tmp_path, cli, case, existing):
     _run_and_check(cli, tmp_path, argv, out, spec["where"], existing, "out" in spec)
     if "file" in spec["where"] or spec["where"].startswith(("line", "demo", "/data")):
         src = spec["human"] if case.startswith("csv") else spec["robot"]
-        assert str(src) in cli(*argv)[2]
+        assert str(src) in cli(*argv, "--force")[2]
 
 
 def _tempo_table(text, where):

@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -346,3 +347,65 @@ def test_train_options_come_from_the_config(tmp_path, cli, robot_file):
     assert {k: saved[k] for k in given} == given
     default = TrainConfig()
     assert saved["lr_final"] == default.lr_final and saved["device"] == default.device
+
+
+def test_resampled_file_loads_in_robomimic_and_replays_at_its_tempo(tmp_path, cli):
+    """`retime --resample` writes an ordinary robomimic-layout file at the tempo: robomimic's
+    own SequenceDataset reads it, and executing its actions one per control step does the
+    task in the simulation (3 Block demonstrations at their EgoSpeedUp tempo)."""
+    pytest.importorskip("robomimic")
+    import robomimic.utils.dataset as RD
+    import robomimic.utils.obs_utils as RO
+
+    from egospeedup.resample import resample_boundaries, resample_instants, resample_rows
+
+    # the instants by hand: T = 8, tempo 2 then 1 -> 0, 2, 4, 5, 6, 7
+    v = np.array([2, 2, 2, 2, 1, 1, 1, 1], float)
+    np.testing.assert_allclose(resample_instants(v), [0, 2, 4, 5, 6, 7])
+    np.testing.assert_allclose(resample_instants(np.full(6, 2.0)), [0, 2, 4, 5])  # end kept
+    np.testing.assert_array_equal(resample_boundaries([0, 3, 8], [0, 2, 4, 5, 6, 7]), [0, 2, 6])
+    np.testing.assert_allclose(resample_rows(np.arange(8.0)[:, None], [0, 2.5])[:, 0], [0, 2.5])
+    assert resample_rows(np.arange(8)[:, None], [2.5]).tolist() == [[2]]  # integers: floor
+
+    root = Path(__file__).resolve().parents[1] / "data" / "block"
+    tempo, res = tmp_path / "tempo.csv", tmp_path / "res.h5"
+    assert cli("tempo", root / "robot.h5", root / "human.csv", "-o", tempo)[0] == 0
+    rc, _, err = cli("retime", root / "robot.h5", "--tempo", tempo, "--resample", "-o", res)
+    assert rc == 0, err
+    with h5py.File(root / "robot.h5") as f, h5py.File(res) as g:
+        keys = sorted(f["data/demo_0/obs"])
+        n_in = sum(len(f["data"][d]["actions"]) for d in f["data"])
+        n_out = sum(len(g["data"][d]["actions"]) for d in g["data"])
+        assert n_out < 0.8 * n_in and g["data"].attrs["total"] == n_out
+        e = g["data/demo_0"]
+        s = e["source_step"][()]
+        np.testing.assert_allclose(
+            e["obs/joint_pos"][3], resample_rows(f["data/demo_0/obs/joint_pos"][()], s[3:4])[0]
+        )
+        assert e["dones"][-1] == 1 and e["dones"][:-1].sum() == 0
+        np.testing.assert_array_equal(e["next_obs/joint_pos"][:-1], e["obs/joint_pos"][1:])
+    RO.initialize_obs_utils_with_obs_specs({"obs": {"low_dim": keys}})
+    ds = RD.SequenceDataset(
+        hdf5_path=str(res), obs_keys=keys, dataset_keys=("actions", "rewards", "dones"),
+        seq_length=16, pad_seq_length=True, hdf5_cache_mode=None, hdf5_use_swmr=False,
+    )  # fmt: skip
+    assert len(ds) == n_out
+    item = ds[5]
+    assert item["actions"].shape == (16, 7) and item["obs"]["joint_pos"].shape[-1] == 6
+    # replayed one action per control step (tempo 1 over the resampled file): the task is done
+    plain = tmp_path / "plain.h5"
+    assert cli("retime", res, "--factor", 1, "-o", plain)[0] == 0
+    rc, _, err = cli(
+        "eval", "--task", "block", "--replay", plain, "--episodes", 3, "-o", tmp_path / "rp"
+    )
+    assert rc == 0, err
+    trials = json.loads((tmp_path / "rp" / "eval.json").read_text())["trials"]
+    assert [t["success"] for t in trials] == [True, True, True]
+    nominal = tmp_path / "nominal.h5"
+    assert cli("retime", root / "robot.h5", "--factor", 1, "-o", nominal)[0] == 0
+    rc, _, err = cli(
+        "eval", "--task", "block", "--replay", nominal, "--episodes", 3, "-o", tmp_path / "rn"
+    )  # fmt: skip
+    assert rc == 0, err
+    slow = json.loads((tmp_path / "rn" / "eval.json").read_text())["trials"]
+    assert sum(t["steps"] for t in trials) < 0.8 * sum(t["steps"] for t in slow)  # at the tempo

@@ -26,5 +26,40 @@ def test_human_fps_without_seconds_is_refused(robot_file, human_file, tmp_path, 
         "tempo", robot_file, human_file, "-o", out, "--human-fps", "30", "--time-base", "seconds"
     )
     assert rc == 0, err
-    rc, _, err = cli("tempo", robot_file, human_file, "-o", out, "--time-base", "steps")
+    rc, _, err = cli("tempo", robot_file, human_file, "-o", out, "--time-base", "steps", "--force")
     assert rc == 0, err  # the default rate, not given: nothing to refuse
+
+
+def test_no_command_replaces_an_output_without_force(tmp_path, cli, robot_file, human_file):
+    """tempo, retime, segment, eval and report keep an existing output unless --force."""
+    tempo = tmp_path / "tempo.csv"
+    assert cli("tempo", robot_file, human_file, "-o", tempo)[0] == 0
+    commands = {
+        "tempo": (["tempo", robot_file, human_file, "-o", tempo], tempo),
+        "retime": (
+            ["retime", robot_file, "--factor", 2, "-o", tmp_path / "r.h5"],
+            tmp_path / "r.h5",
+        ),
+        "segment": (["segment", robot_file, "-o", tmp_path / "p.csv"], tmp_path / "p.csv"),
+    }
+    for name, (args, out) in commands.items():
+        if name != "tempo":
+            out.write_text("keep me")
+        before = out.read_bytes()
+        rc, _, err = cli(*args)
+        assert rc == 2 and f"{out} already exists; pass --force" in err, (name, err)
+        assert out.read_bytes() == before and len(err.strip().splitlines()) == 1
+    rc, _, err = cli("retime", robot_file, "--factor", 2, "-o", tmp_path / "r.h5", "--force")
+    assert rc == 0, err
+    # folders: eval's eval.json and report's table1.md
+    (tmp_path / "ev").mkdir()
+    (tmp_path / "ev" / "eval.json").write_text("{}")
+    rc, _, err = cli(
+        "eval", "--task", "block", "--replay", tmp_path / "r.h5", "-o", tmp_path / "ev"
+    )
+    assert rc == 2 and "eval.json already exists" in err
+    (tmp_path / "rep").mkdir()
+    (tmp_path / "rep" / "table1.md").write_text("keep")
+    rc, _, err = cli("report", tmp_path / "ev", "-o", tmp_path / "rep")
+    assert rc == 2 and "table1.md already exists" in err
+    assert (tmp_path / "rep" / "table1.md").read_text() == "keep"
