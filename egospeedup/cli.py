@@ -614,8 +614,7 @@ def segment_human(
     Writes the phase table and OUTPUT.json (config, inputs, per-demo notes).
     See docs/human-tracks.md for the mapping from MediaPipe, WiLoR and HaMeR outputs.
 
-    Example: egospeedup segment-human data/block/human_keypoints.csv -o human.csv
-    --phase-names approach,grasp,place,release
+    Example: egospeedup segment-human data/rope/human_keypoints.csv -o human.csv
     """
     from egospeedup.segment import degenerate_phases
     from egospeedup.segment_human import HumanSegmentConfig, phase_summary, segment_human_to_csv

@@ -63,3 +63,35 @@ def test_no_command_replaces_an_output_without_force(tmp_path, cli, robot_file, 
     rc, _, err = cli("report", tmp_path / "ev", "-o", tmp_path / "rep")
     assert rc == 2 and "table1.md already exists" in err
     assert (tmp_path / "rep" / "table1.md").read_text() == "keep"
+
+
+def test_every_help_example_runs(tmp_path):
+    """The `Example:` line of each command's help, run as written in a folder that has the
+    bundled data and tracked runs (the heavy ones, which need a trained proxy, a LeRobot
+    dataset or minutes of simulation, are listed and left out)."""
+    import os
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from egospeedup.cli import app
+
+    root = Path(__file__).resolve().parents[1]
+    (tmp_path / "data").symlink_to(root / "data")
+    (tmp_path / "runs").symlink_to(root / "runs")
+    examples = {}
+    for c in app.registered_commands:
+        m = re.search(r"Example: (egospeedup .+)", c.callback.__doc__ or "")
+        if m:
+            examples[c.name or c.callback.__name__] = m.group(1).strip()
+    heavy = {"entropy", "collect", "train", "eval", "import-lerobot", "export-lerobot"}
+    order = ["tempo", "retime", "segment", "segment-human", "methods", "report"]
+    assert set(examples) == heavy | set(order), sorted(examples)
+    exe = str(Path(sys.executable).parent / "egospeedup")
+    for name in order:
+        cmd = examples[name].replace("egospeedup", exe, 1)
+        res = subprocess.run(
+            cmd, shell=True, cwd=tmp_path, capture_output=True, text=True, env=os.environ
+        )
+        assert res.returncode == 0, (name, cmd, res.stderr[-500:])
