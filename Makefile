@@ -150,7 +150,7 @@ PAPER ?= runs/paper
 PAPER_CONFIG ?=
 PAPER_ARGS ?=
 SNAKE := $(BIN)/snakemake -s experiments/paper/Snakefile
-SMOKE ?= $(shell mktemp -d -u /tmp/egospeedup-smoke.XXXXXX)
+SMOKE ?= /tmp/egospeedup-smoke.$(shell echo $$PPID)
 
 # The paper's comparison (Table I and II; experiments/paper/Snakefile, options in its
 # config.yaml) on the local cores: every (method, seed) policy its own job, one

@@ -23,6 +23,7 @@ from egospeedup import __version__
 from egospeedup import methods as _registry
 from egospeedup.errors import EgoSpeedupError, UsageError
 from egospeedup.policy.config import TrainConfig
+from egospeedup.segment_human import HumanSegmentConfig
 
 try:  # recent typer ships its own click
     from typer import TyperException as _OptionError
@@ -135,6 +136,64 @@ def _refuse_existing(force: bool, *paths: Path | None, inputs: Sequence[Path | N
         if any(i is not None and same_file(p, i) for i in inputs):
             continue
         raise UsageError(f"{p} already exists; pass --force to replace it")
+
+
+def _config_options(cls: type) -> Callable[[Callable], Callable]:
+    """Add one option per field of the dataclass ``cls`` that carries CLI metadata
+    (:func:`egospeedup.policy.config.option`): its flag, help, group, bounds or choices,
+    and the dataclass default. The command receives them as keyword arguments named as
+    the fields. Done through the function's ``__signature__``, the standard way to state a
+    callable's parameters, which typer reads like any signature."""
+    import dataclasses
+    import typing
+
+    hints = typing.get_type_hints(cls)
+
+    def deco(fn: Callable) -> Callable:
+        sig = inspect.signature(fn, eval_str=True)
+        params = [p for p in sig.parameters.values() if p.kind is not p.VAR_KEYWORD]
+        for f in dataclasses.fields(cls):
+            meta = f.metadata.get("cli")
+            if meta is None:
+                continue
+            default = f.default_factory() if f.default is dataclasses.MISSING else f.default
+            kind = hints[f.name]
+            if meta["choices"]:
+                kind = Enum(
+                    "".join(w.title() for w in f.name.split("_")),
+                    {(c if c.isidentifier() else f"v{c}"): c for c in meta["choices"]},
+                    type=str,
+                )
+                default = kind(default)
+            elif isinstance(default, list):
+                kind, default = kind | None, None
+            shown = default is not None
+            opt = typer.Option(
+                meta["flag"] or "--" + f.name.replace("_", "-"),
+                help=meta["help"],
+                min=meta["min"],
+                max=meta["max"],
+                metavar=meta["metavar"],
+                rich_help_panel=meta["panel"],
+                show_default=shown,
+            )
+            ann = Annotated[kind, opt]
+            params.append(
+                inspect.Parameter(
+                    f.name, inspect.Parameter.KEYWORD_ONLY, default=default, annotation=ann
+                )
+            )
+            fn.__annotations__[f.name] = ann
+        fn.__annotations__.pop("config", None)
+        fn.__signature__ = sig.replace(parameters=params)
+        return fn
+
+    return deco
+
+
+def _field_value(value: object) -> object:
+    """An option's value as the config field holds it (an Enum choice as its string)."""
+    return value.value if isinstance(value, Enum) else value
 
 
 class Window(str, Enum):
@@ -549,6 +608,7 @@ def segment(
 
 
 @app.command("segment-human", cls=_Command)
+@_config_options(HumanSegmentConfig)
 def segment_human(
     keypoints: Annotated[
         Path,
@@ -571,29 +631,6 @@ def segment_human(
             help="The four phase names, comma-separated, as the robot file's schema names them."
         ),
     ] = "approach,grasp,manipulate,release",
-    tolerance: Annotated[
-        float,
-        typer.Option(
-            help="Displacement of the object (or, without obj_*, the hand) after the grasp that "
-            "marks manipulation: metres, or hand sizes with --normalise hand (try 0.1)."
-        ),
-    ] = 0.01,
-    normalise: Annotated[
-        str,
-        typer.Option(
-            help="none: the pinch in the tracks' unit; hand: in hand sizes (wrist to "
-            "middle-finger base; needs wrist_* and mcp_*), for 2-D tracks in pixels."
-        ),
-    ] = "none",
-    median: Annotated[
-        int, typer.Option(help="Frames of the running median against glitches (odd).")
-    ] = 5,
-    debounce: Annotated[
-        int, typer.Option(help="Frames in a row a pinch or motion change must hold.")
-    ] = 3,
-    knee_window: Annotated[
-        int, typer.Option(help="Frames before a crossing searched for the edge's onset.")
-    ] = 20,
     skip_failed: Annotated[
         bool,
         typer.Option(
@@ -605,6 +642,7 @@ def segment_human(
     force: Annotated[
         bool, typer.Option("--force", help="Replace an existing output.", metavar="")
     ] = False,
+    **config: object,
 ) -> None:
     """Human phase boundaries from hand (and object) tracks, for `tempo`.
 
@@ -617,10 +655,10 @@ def segment_human(
     Example: egospeedup segment-human data/rope/human_keypoints.csv -o human.csv
     """
     from egospeedup.segment import degenerate_phases
-    from egospeedup.segment_human import HumanSegmentConfig, phase_summary, segment_human_to_csv
+    from egospeedup.segment_human import phase_summary, segment_human_to_csv
 
     names = tuple(n.strip() for n in phase_names.split(","))
-    cfg = HumanSegmentConfig(tolerance, median, debounce, knee_window, normalise)
+    cfg = HumanSegmentConfig(**{k: _field_value(v) for k, v in config.items()})
     seg = segment_human_to_csv(
         keypoints, output, cfg, names=names, fps=fps, skip_failed=skip_failed, force=force
     )
@@ -697,64 +735,6 @@ def collect(
         f"{s.robot_kept}/{s.robot_attempts} attempts kept) and {s.human_path} "
         f"({s.human_kept}/{s.human_attempts} human attempts kept)"
     )
-
-
-def _config_options(cls: type) -> Callable[[Callable], Callable]:
-    """Add one option per field of the dataclass ``cls`` that carries CLI metadata
-    (:func:`egospeedup.policy.config.option`): its flag, help, group, bounds or choices,
-    and the dataclass default. The command receives them as keyword arguments named as
-    the fields. Done through the function's ``__signature__``, the standard way to state a
-    callable's parameters, which typer reads like any signature."""
-    import dataclasses
-    import typing
-
-    hints = typing.get_type_hints(cls)
-
-    def deco(fn: Callable) -> Callable:
-        sig = inspect.signature(fn, eval_str=True)
-        params = [p for p in sig.parameters.values() if p.kind is not p.VAR_KEYWORD]
-        for f in dataclasses.fields(cls):
-            meta = f.metadata.get("cli")
-            if meta is None:
-                continue
-            default = f.default_factory() if f.default is dataclasses.MISSING else f.default
-            kind = hints[f.name]
-            if meta["choices"]:
-                kind = Enum(
-                    "".join(w.title() for w in f.name.split("_")),
-                    {(c if c.isidentifier() else f"v{c}"): c for c in meta["choices"]},
-                    type=str,
-                )
-                default = kind(default)
-            elif isinstance(default, list):
-                kind, default = kind | None, None
-            shown = default is not None
-            opt = typer.Option(
-                meta["flag"] or "--" + f.name.replace("_", "-"),
-                help=meta["help"],
-                min=meta["min"],
-                max=meta["max"],
-                metavar=meta["metavar"],
-                rich_help_panel=meta["panel"],
-                show_default=shown,
-            )
-            ann = Annotated[kind, opt]
-            params.append(
-                inspect.Parameter(
-                    f.name, inspect.Parameter.KEYWORD_ONLY, default=default, annotation=ann
-                )
-            )
-            fn.__annotations__[f.name] = ann
-        fn.__annotations__.pop("config", None)
-        fn.__signature__ = sig.replace(parameters=params)
-        return fn
-
-    return deco
-
-
-def _field_value(value: object) -> object:
-    """An option's value as the config field holds it (an Enum choice as its string)."""
-    return value.value if isinstance(value, Enum) else value
 
 
 @app.command(cls=_Command)

@@ -57,6 +57,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from egospeedup.errors import InputError, UsageError
+from egospeedup.options import option
 from egospeedup.segment import SegmentationError
 
 POINTS = ("thumb", "index", "obj", "wrist", "mcp")
@@ -71,16 +72,39 @@ DEFAULT_NAMES = ("approach", "grasp", "manipulate", "release")
 class HumanSegmentConfig:
     """Thresholds of :func:`segment_tracks` (every one an option of ``segment-human``)."""
 
-    tolerance: float = 0.01
+    tolerance: float = option(
+        0.01,
+        help="Displacement of the object (or, without obj_*, the hand) after the grasp that "
+        "marks manipulation: metres, or hand sizes with --normalise hand (try 0.1).",
+        panel="Segmentation",
+    )
     """Object (or hand) displacement that marks the onset of manipulation: metres for
     3-D tracks, hand sizes with ``normalise="hand"`` (then 0.1 is a good start)."""
-    median: int = 5
+    median: int = option(
+        5, help="Frames of the running median against glitches (odd).", panel="Segmentation"
+    )
     """Frames of the running median against glitches (odd, >= 1; 1: off)."""
-    debounce: int = 3
+    debounce: int = option(
+        3,
+        help="Frames in a row a pinch or motion change must hold.",
+        panel="Segmentation",
+        min=1,
+    )
     """Frames in a row a crossing must hold to count (a glitch does not close the hand)."""
-    knee_window: int = 20
+    knee_window: int = option(
+        20,
+        help="Frames before a crossing searched for the edge's onset.",
+        panel="Segmentation",
+        min=2,
+    )
     """Frames before a crossing searched for the knee of its edge."""
-    normalise: str = "none"
+    normalise: str = option(
+        "none",
+        help="none: the pinch in the tracks' unit; hand: in hand sizes (wrist to "
+        "middle-finger base; needs wrist_* and mcp_*), for 2-D tracks in pixels.",
+        panel="Segmentation",
+        choices=NORMALISE,
+    )
     """``none``: the aperture in the tracks' unit; ``hand``: in hand sizes
     (needs the wrist and mcp columns)."""
     max_missing: float = 0.5

@@ -205,7 +205,7 @@ def test_options_are_checked(tmp_path, cli):
         (["--phase-names", "a,b,c"], "four distinct names"),
         (["--median", "4"], "odd"),
         (["--fps", "0"], "--fps"),
-        (["--normalise", "pixels"], "none or hand"),
+        (["--normalise", "pixels"], "'pixels' is not one of 'none', 'hand'"),
     ]:
         rc, _, err = cli("segment-human", kp, "-o", tmp_path / "h.csv", *args)
         assert rc == 2 and expect in err, (args, err)

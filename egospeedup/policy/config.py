@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
-from typing import Any
+from dataclasses import asdict, dataclass, fields
 
 from egospeedup.errors import UsageError
+from egospeedup.options import option
 
 DEVICES = ("auto", "cpu", "cuda")
 PRECISIONS = ("fp32", "bf16")
@@ -20,43 +20,6 @@ blend of the two around it."""
 
 PANELS = ("Schedule", "Network", "Observations", "Machine")
 """The groups of ``egospeedup train --help``, in order."""
-
-
-def option(
-    default: Any = None,
-    *,
-    help: str,
-    panel: str,
-    flag: str | None = None,
-    min: float | None = None,
-    max: float | None = None,
-    choices: tuple[str, ...] | None = None,
-    default_factory: Any = None,
-    metavar: str | None = None,
-) -> Any:
-    """A :class:`TrainConfig` field that ``egospeedup train`` exposes as an option: its
-    help line, its group (one of :data:`PANELS`), its flag (default ``--field-name``),
-    bounds or choices. The CLI builds the option from this alone (``cli.train``)."""
-    meta = {
-        "cli": {
-            "help": help,
-            "panel": panel,
-            "flag": flag,
-            "min": min,
-            "max": max,
-            "choices": choices,
-            "metavar": metavar,
-        }
-    }
-    if default_factory is not None:
-        return field(default_factory=default_factory, metadata=meta)
-    return field(default=default, metadata=meta)
-
-
-TASK_STEPS: dict[str, int] = {"block": 6_000, "rope": 12_000}
-"""The experiment budget per simulated task, in optimiser steps at batch 256 (``make
-experiment`` and ``make paper``): Rope's Nominal still underfitted at 6 000 (69/100 closed
-loop against 85/100 at 12 000, README "Measured closed-loop results")."""
 
 
 @dataclass
