@@ -37,9 +37,3 @@ def option(
     if default_factory is not None:
         return field(default_factory=default_factory, metadata=meta)
     return field(default=default, metadata=meta)
-
-
-TASK_STEPS: dict[str, int] = {"block": 6_000, "rope": 12_000}
-"""The experiment budget per simulated task, in optimiser steps at batch 256 (``make
-experiment`` and ``make paper``): Rope's Nominal still underfitted at 6 000 (69/100 closed
-loop against 85/100 at 12 000, README "Measured closed-loop results")."""

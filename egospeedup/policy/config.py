@@ -18,6 +18,11 @@ OBS_INTERPS = ("round", "linear")
 """How a fractional history position is placed: the nearest recorded step, or a linear
 blend of the two around it."""
 
+TASK_STEPS: dict[str, int] = {"block": 6_000, "rope": 12_000}
+"""The experiment budget per simulated task, in optimiser steps at batch 256 (``make
+experiment`` and ``make paper``): Rope's Nominal still underfitted at 6 000 (69/100 closed
+loop against 85/100 at 12 000, README "Measured closed-loop results")."""
+
 PANELS = ("Schedule", "Network", "Observations", "Machine")
 """The groups of ``egospeedup train --help``, in order."""
 
