@@ -276,24 +276,22 @@ def fill_gaps(x: NDArray[np.floating]) -> NDArray[np.float64]:
 
 def running_median(x: NDArray[np.floating], width: int) -> NDArray[np.float64]:
     """Centred running median over ``width`` (odd) frames along axis 0 of the *tracked*
-    frames in each window (NaN rows ignored; NaN where a window has none), the window
-    shortened at the ends. It removes a glitch of up to ``width // 2`` frames and keeps an
-    edge in place; run it before :func:`fill_gaps`, so a lost frame beside a glitch does
-    not widen the glitch."""
-    import warnings
-
+    frames in each window (NaN rows ignored, and past the ends; NaN where a window has
+    none). It removes a glitch of up to ``width // 2`` frames and keeps an edge in
+    place; run it before :func:`fill_gaps`, so a lost frame beside a glitch does not
+    widen the glitch. Vectorised: each window sorted once (NaN sorts last), the median
+    the middle of its tracked values."""
     x = np.asarray(x, dtype=np.float64)
     if width <= 1:
         return x.copy()
     h = width // 2
-    T = len(x)
-    out = np.empty_like(x)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN window gives NaN
-        for i in range(T):
-            k = min(h, i, T - 1 - i)  # centred, shortened at the ends
-            out[i] = np.nanmedian(x[i - k : i + k + 1], axis=0)
-    return out
+    pad = np.full((h, *x.shape[1:]), np.nan)
+    win = np.lib.stride_tricks.sliding_window_view(np.concatenate([pad, x, pad]), width, axis=0)
+    srt = np.sort(win, axis=-1)  # (T, ..., width), NaN last
+    n = (~np.isnan(win)).sum(axis=-1)
+    lo = np.take_along_axis(srt, np.maximum((n - 1) // 2, 0)[..., None], axis=-1)[..., 0]
+    hi = np.take_along_axis(srt, np.maximum(n // 2, 0)[..., None], axis=-1)[..., 0]
+    return np.where(n > 0, 0.5 * (lo + hi), np.nan)
 
 
 HYSTERESIS = 0.3
