@@ -124,18 +124,14 @@ Force = Annotated[
 
 
 def _refuse_existing(force: bool, *paths: Path | None, inputs: Sequence[Path | None] = ()) -> None:
-    """Refuse to replace an existing output without --force (one line naming it). An
-    output that is one of ``inputs`` is left to the library's sharper message."""
-    if force:
-        return
-    from egospeedup.atomic import same_file
+    """The output rule of every command, before any work: each of ``paths`` (None: not
+    written) must not be an input or a folder, nor an existing file without --force
+    (:func:`egospeedup.atomic.check_output_path`, the one place the rule lives)."""
+    from egospeedup.atomic import check_output_path
 
     for p in paths:
-        if p is None or not p.exists():
-            continue
-        if any(i is not None and same_file(p, i) for i in inputs):
-            continue
-        raise UsageError(f"{p} already exists; pass --force to replace it")
+        if p is not None:
+            check_output_path(p, inputs, force=force)
 
 
 def _config_options(cls: type) -> Callable[[Callable], Callable]:
