@@ -648,7 +648,7 @@ def segment_human(
     Writes the phase table and OUTPUT.json (config, inputs, per-demo notes).
     See docs/human-tracks.md for the mapping from MediaPipe, WiLoR and HaMeR outputs.
 
-    Example: egospeedup segment-human data/rope/human_keypoints.csv -o human.csv
+    Example: egospeedup segment-human data/rope/human_keypoints.csv -o human.csv --phase-names approach,grasp,straighten,release
     """
     from egospeedup.segment import degenerate_phases
     from egospeedup.segment_human import phase_summary, segment_human_to_csv
