@@ -141,6 +141,22 @@ def test_the_full_plan_comes_from_the_registry(tmp_path):
     assert counts["report"] == 1
 
 
+def test_labels_already_there_need_no_proxy(tmp_path):
+    """A labels.csv under OUT (tracked once made) is never redone: DemoSpeedup's variant
+    retimes from it, with no proxy training and no sampling."""
+    target = str(tmp_path / "block" / "eval" / "demospeedup_obs" / "eval.json")
+    args = (target, "--dry-run", "--quiet", "rules", "--config", f"out={tmp_path}")
+    counts = job_counts((r := snake(*args)).stdout + r.stderr)
+    assert counts["proxy"] == counts["labels"] == 1 and counts["train"] == 2, counts
+    (tmp_path / "block").mkdir(parents=True)
+    (tmp_path / "block" / "labels.csv").write_text("demo,step,entropy,label\n")
+    r = snake(*args)
+    assert r.returncode == 0, r.stderr + r.stdout
+    counts = job_counts(r.stdout + r.stderr)
+    assert "proxy" not in counts and "labels" not in counts, counts
+    assert counts["retime"] == 1 and counts["train"] == 2 and counts["evaluate"] == 1
+
+
 def test_an_unknown_method_in_the_config_is_one_line(tmp_path):
     r = snake("--dry-run", "--config", f"out={tmp_path}", "methods=[nominal,nope]")
     assert r.returncode != 0
