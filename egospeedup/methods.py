@@ -173,6 +173,11 @@ _BEYOND: tuple[Method, ...] = (
     Method("ego_shared", "EgoSpeedUp, shared tempo", "beyond",
            "every episode the mean tempo of each phase (tempo --share phase)",
            retime=("--tempo", "{tempo}"), tempo_table="tempo_shared", base="egospeedup"),
+    Method("egospeedup_obs_linear", "EgoSpeedUp + tempo-spaced obs., linear", "beyond",
+           "the spaced history blended between the two recorded steps around t - k v "
+           "instead of rounded to the nearest (train --obs-interp linear)",
+           data="egospeedup", train=("--obs-spacing", "tempo", "--obs-interp", "linear"),
+           base="egospeedup_obs"),
 )  # fmt: skip
 
 REGISTRY: dict[str, Method] = {m.label: m for m in (*_PAPER, *_BEYOND)}
