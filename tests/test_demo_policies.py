@@ -28,6 +28,7 @@ def first_chunks(label: str) -> np.ndarray:
     recorded observation history of demo_0 ending at one of CHUNK_STEPS."""
     import h5py
 
+    from egospeedup.policy.dataset import history_indices
     from egospeedup.policy.policy import Policy
 
     policy = Policy(POLICIES / label, seed=0)
@@ -37,8 +38,7 @@ def first_chunks(label: str) -> np.ndarray:
         vec = np.concatenate(
             [np.asarray(g[k][()], np.float32).reshape(T, -1) for k in policy.obs_keys], axis=1
         )
-    S = policy.obs_steps
-    hist = np.stack([vec[[max(t - k, 0) for k in range(S - 1, -1, -1)]] for t in CHUNK_STEPS])
+    hist = vec[history_indices(T, policy.obs_steps)[list(CHUNK_STEPS)]]
     return policy.sample_chunks(hist, 1)[:, 0]
 
 
@@ -113,7 +113,9 @@ def test_an_exported_policy_cannot_be_resumed(tmp_path, cli):
     assert rc == 2 and "exported for inference only" in err and "Traceback" not in err
 
 
-if __name__ == "__main__" and sys.argv[1:] == ["--write"]:
+if __name__ == "__main__":
+    if sys.argv[1:] != ["--write"]:
+        sys.exit(f"usage: python {sys.argv[0]} --write   (rewrites {CHUNKS.name})")
     ref = {m: np.round(first_chunks(m), 7).tolist() for m in SHIPPED}
     CHUNKS.write_text(json.dumps(ref, indent=1) + "\n", encoding="utf-8")
     print(f"wrote {CHUNKS}")
