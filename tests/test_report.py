@@ -193,6 +193,25 @@ def test_report_tempo_figure_sources_and_tempo_data(tmp_path, cli, monkeypatch):
     assert rc == 2 and "cover 2 tasks (block, rope); name one as TASK:egospeedup=" in err
 
 
+def test_tempo_figure_draws_a_variant_on_its_base_data_once(tmp_path):
+    from egospeedup.eval.figures import same_tempo_as_base
+
+    ego, other = tmp_path / "ego.h5", tmp_path / "ramp.h5"
+    srcs = {
+        "global2x": (2.0, 2.0),
+        "global2x_obs": (2.0, 2.0),  # its base's tempo: drawn once, as the base
+        "egospeedup": ego,
+        "egospeedup_obs": ego,
+        "ego_ramp": other,  # another tempo than its base's: its own curve
+        "speedaug_obs": (1.0, 3.0),  # its base not there: kept
+        "unregistered": ego,
+    }
+    assert list(same_tempo_as_base(srcs)) == [
+        "global2x", "egospeedup", "ego_ramp", "speedaug_obs", "unregistered",
+    ]  # fmt: skip
+    assert same_tempo_as_base({}) == {}
+
+
 def test_tempo_figure_draws_a_retimed_file(tmp_path):
     from egospeedup.eval.figures import plot_tempo_progress
 

@@ -151,6 +151,24 @@ def tempo_sources(e: Evaluation) -> dict[str, Path | tuple[float, float]]:
     return out
 
 
+def same_tempo_as_base(
+    sources: dict[str, Path | tuple[float, float]],
+) -> dict[str, Path | tuple[float, float]]:
+    """``sources`` (label -> tempo source) without the variants whose tempo is their
+    base's: a registered variant (``Method.base``, e.g. ``global2x_obs`` of ``global2x``)
+    trained on the same retimed file or the same SpeedAug range draws the base's curve
+    again, so the tempo figure shows it once, as the base. A variant whose base is not
+    there, or whose tempo differs (``ego_ramp``), keeps its own curve. Order is kept."""
+    out = {}
+    for label, src in sources.items():
+        m = registry.REGISTRY.get(label)
+        base = None if m is None else m.base
+        if base is not None and base in sources and sources[base] == src:
+            continue
+        out[label] = src
+    return out
+
+
 def parse_tempo_data(
     specs: Sequence[str], evals: Sequence[Evaluation]
 ) -> dict[str, dict[str, Path | tuple[float, float]]]:

@@ -18,6 +18,7 @@ from egospeedup.eval.figures import (
     parse_tempo_data,
     plot_failures_by_method,
     plot_tempo_progress,
+    same_tempo_as_base,
     tempo_sources,
 )
 from egospeedup.eval.results import (
@@ -537,6 +538,7 @@ def write_report(
     sources = {}
     for task, srcs in found.items():
         srcs.update(given.get(task, {}))  # named on the command line: they take precedence
+        srcs = same_tempo_as_base(srcs)
         sources[task] = {shown.get(m, m): srcs[m] for m in in_order(list(srcs), shown)}
     if any(sources.values()):
         thin = [name for _, name in ABLATIONS]
