@@ -258,7 +258,11 @@ def tempo(
     ] = TimeBase.steps,
     human_fps: Annotated[
         float,
-        typer.Option(help="Human recording rate in Hz, > 0 (for --time-base seconds)."),
+        typer.Option(
+            help="Human recording rate in Hz, > 0 (for --time-base seconds).  \\[default: the "
+            "rate segment-human recorded beside HUMAN (HUMAN.json), else 20]",
+            show_default=False,
+        ),
     ] = 20.0,
     robot_phases: RobotPhases = None,
     plot: Annotated[
@@ -315,6 +319,25 @@ def tempo(
 
         figure_format(plot)
         check_output_path(plot, [*inputs, output])
+    if time_base == TimeBase.seconds:
+        from egospeedup.phases import recorded_fps
+
+        rec = recorded_fps(human)
+        if rec is not None and not _given(ctx, "human_fps"):
+            human_fps = rec[0]
+            typer.echo(f"human rate {human_fps:g} Hz, as segment-human recorded it in {rec[1]}")
+        elif rec is not None and rec[0] != human_fps:
+            typer.echo(
+                f"warning: --human-fps {human_fps:g} overrides the {rec[0]:g} Hz that "
+                f"segment-human recorded in {rec[1]}",
+                err=True,
+            )
+        elif rec is None and not _given(ctx, "human_fps"):
+            typer.echo(
+                f"warning: assuming the human recording at {human_fps:g} Hz ({human} records no "
+                "rate); pass --human-fps",
+                err=True,
+            )
     config = TempoConfig(
         agg.value, scope.value, refs, seed, time_base.value, human_fps, share=share.value
     )
@@ -577,6 +600,15 @@ def segment(
             "(the first the file has)."
         ),
     ] = "auto",
+    phase_names: Annotated[
+        str | None,
+        typer.Option(
+            help="The four phase names, comma-separated, for the table (the names the human "
+            "table will use).  \\[default: the file's phase_names, else "
+            "approach,grasp,manipulate,release]",
+            show_default=False,
+        ),
+    ] = None,
     force: Force = False,
 ) -> None:
     """Segment robot episodes into four phases: approach, grasp, manipulation, release.
@@ -585,14 +617,15 @@ def segment(
     dimension); manipulation starts at the onset of object motion in the observations.
     Writes the phase table CSV that `tempo --robot-phases` reads.
 
-    Example: egospeedup segment data/block/robot.h5 -o phases.csv
+    Example: egospeedup segment data/block/robot.h5 -o phases.csv --phase-names approach,grasp,place,release
     """
     _refuse_existing(force, output, inputs=[robot])
-    from egospeedup.segment import degenerate_phases, phase_names_of, segment_to_csv
+    from egospeedup.segment import degenerate_phases, segment_to_csv
 
-    b, used = segment_to_csv(
+    b, used, names = segment_to_csv(
         robot,
         output,
+        None if phase_names is None else tuple(phase_names.split(",")),
         object_key=object_key,
         threshold=threshold,
         tolerance=tolerance,
@@ -600,7 +633,6 @@ def segment(
         onset=onset,
     )
     typer.echo(used)
-    names = phase_names_of(robot)
     lengths = [list(map(int, (v[1:] - v[:-1]))) for v in b.values()]
     means = [sum(x[p] for x in lengths) / len(lengths) for p in range(len(names))]
     typer.echo(
@@ -680,6 +712,8 @@ def segment_human(
         )
     for demo, why in seg.failed.items():
         typer.echo(f"warning: demo {demo!r} left out: {why}", err=True)
+    for line in seg.warnings:
+        typer.echo(f"warning: {line}", err=True)
     for line in degenerate_phases(seg.boundaries, list(names)):
         typer.echo(f"warning: {line}", err=True)
 
@@ -1235,6 +1269,45 @@ def compare_(
     )
     if differ:
         raise typer.Exit(1)
+
+
+@app.command("merge-evals", cls=_Command)
+def merge_evals_(
+    evaluations: Annotated[
+        list[Path],
+        typer.Argument(
+            help="eval.json files (or their folders) of the same methods and settings, each "
+            "on other training seeds; their seeds are pooled in this order.",
+            show_default=False,
+        ),
+    ],
+    output: Annotated[
+        Path,
+        typer.Option(
+            "-o", "--output", help="Folder to write the pooled evaluation to.", show_default=False
+        ),
+    ],
+    force: Force = False,
+) -> None:
+    """Pool evaluations of the same methods on different training seeds into one.
+
+    A trial depends only on the policy, the configuration and the sampling seed, so a
+    training seed trained and evaluated later (e.g. a third) pools with the evaluation of
+    the first ones into the record one `eval` of all of them writes: the same trials, the
+    summaries and paired tests computed again. Writes eval.json (its provenance lists the
+    pooled files), table.md, grasp.md and the figures. Refuses files that differ in a
+    setting that changes a trial, in their methods, or that hold one policy twice.
+
+    Example: egospeedup merge-evals runs/diag/block/eval/nominal runs/diag/block/eval_seed2/nominal -o runs/diag/block/eval3/nominal
+    """
+    from egospeedup.eval.merge import merge_evaluations, write_merged
+
+    inputs = [p / "eval.json" if p.is_dir() else p for p in evaluations]
+    _refuse_existing(force, output / "eval.json", inputs=inputs)
+    record, aggs = merge_evaluations(list(evaluations))
+    write_merged(record, aggs, output)
+    typer.echo(record["table"])
+    typer.echo(f"wrote {output}/ (eval.json, table.md)")
 
 
 @app.command("export-lerobot", cls=_Command)

@@ -57,6 +57,9 @@ class RobotIndex:
     episodes: tuple[EpisodeInfo, ...]
     fps: float
     phase_names: tuple[str, ...] | None
+    schema_source: Path | None = None
+    """The file the phase names came from: the robot file's ``phase_names``, or (for a
+    file without them) the ``--robot-phases`` table's header; None without names."""
 
     @property
     def names(self) -> list[str]:
@@ -201,6 +204,7 @@ def read_robot_index(
         phase_names = (
             decode_names(data.attrs["phase_names"]) if "phase_names" in data.attrs else None
         )
+        schema_source = path if phase_names is not None else None
         names = episode_names(data)
         if not names:
             raise InputError(
@@ -215,6 +219,8 @@ def read_robot_index(
                     f"demo {unknown[0]!r} is not an episode of {path} (episodes: {_few(names)})",
                 )
             _check_phase_names(robot_phases, phase_names, path)
+            if phase_names is None and robot_phases.phase_names is not None:
+                schema_source = robot_phases.path
             phase_names = phase_names or robot_phases.phase_names
         num_phases = len(phase_names) if phase_names else None
         episodes = []
@@ -275,20 +281,38 @@ def read_robot_index(
                 f"has action size {odd.action_dim} but episode {episodes[0].name!r} has "
                 f"{episodes[0].action_dim}; all episodes must share A",
             )
-    return RobotIndex(path=path, episodes=tuple(episodes), fps=fps, phase_names=phase_names)
+    return RobotIndex(
+        path=path,
+        episodes=tuple(episodes),
+        fps=fps,
+        phase_names=phase_names,
+        schema_source=schema_source,
+    )
 
 
 def _check_phase_names(
-    table: PhaseTable, robot_names: tuple[str, ...] | None, robot_path: Path
+    table: PhaseTable,
+    robot_names: tuple[str, ...] | None,
+    robot_path: Path,
+    source: Path | None = None,
 ) -> None:
+    """``table``'s phase names must be the robot schema's; ``source``: the file the
+    schema's names came from (the robot file, or the robot phase table that named them
+    for a robot file without ``phase_names``)."""
     if table.phase_names is None or robot_names is None:
         return
     if table.phase_names != robot_names:
+        where = (
+            f"in {robot_path}"
+            if source is None or Path(source) == Path(robot_path)
+            else f"named by {source} ({robot_path} has no phase_names)"
+        )
         raise InputError(
             table.path,
             "",
             f"phase names {list(table.phase_names)} differ from the robot schema "
-            f"{list(robot_names)} in {robot_path}",
+            f"{list(robot_names)} {where}; give both tables the same names in the same "
+            "order (segment --phase-names, segment-human --phase-names)",
         )
 
 
@@ -308,7 +332,7 @@ def check_schema(table: PhaseTable, index: RobotIndex) -> None:
             f"{index.path} has {p}"
             + (f" ({', '.join(index.phase_names)})" if index.phase_names else ""),
         )
-    _check_phase_names(table, index.phase_names, index.path)
+    _check_phase_names(table, index.phase_names, index.path, index.schema_source)
 
 
 def read_actions(f: h5py.File, path: Path, name: str) -> NDArray[np.floating]:

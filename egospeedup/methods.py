@@ -209,6 +209,20 @@ _BEYOND: tuple[Method, ...] = (
            "instead of rounded to the nearest (train --obs-interp linear)",
            data="egospeedup", train=("--obs-spacing", "tempo", "--obs-interp", "linear"),
            base="egospeedup_obs"),
+    Method("ego_shared_obs", "EgoSpeedUp, shared tempo + tempo-spaced obs.", "beyond",
+           "the shared tempo (tempo --share phase) with tempo-spaced observations (train "
+           "--obs-spacing tempo): the two changes that helped on Block, together",
+           data="ego_shared", train=("--obs-spacing", "tempo"), base="ego_shared"),
+    Method("ego_single", "EgoSpeedUp, single-frame obs.", "beyond",
+           "EgoSpeedUp's data, the policy conditioned on the current observation alone "
+           "(train --obs-steps 1): no history whose spacing could mislead it",
+           data="egospeedup", train=("--obs-steps", "1"), base="egospeedup"),
+    Method("ego_resampled", "EgoSpeedUp, resampled file", "beyond",
+           "EgoSpeedUp's tempo as a time-resampled file (retime --resample, the path of "
+           "export-lerobot): about 1/v the frames, targets the next H resampled actions, "
+           "a history spaced by the file itself",
+           retime=("--tempo", "{tempo}", "--resample"), tempo_table="tempo",
+           base="egospeedup"),
 )  # fmt: skip
 
 _HISTORY_TAGS = {"recorded": "rec", "interpolated": "interp", "substep": "sub"}
@@ -241,12 +255,15 @@ _EXEC: tuple[Method, ...] = (
     *(_exec(v, "recorded") for v in (1, 2, 3, 4, 5, 6)),
     *(_exec(v, "interpolated") for v in (2, 3, 4, 5, 6)),
     *(_exec(v, "substep") for v in (2, 3, 4)),
+    _exec(None, "recorded"),
     _exec(None, "interpolated"),
     _exec(None, "substep"),
 )
 """The execution-time speed-ups (docs/execution.md): Nominal executed at 2-6x with the
 recorded and the interpolated history (the success-speed curves), the substep history
-at 2-4x, and at EgoSpeedUp's own phase tempo with both reconstructed histories; at 1x,
+at 2-4x, and at EgoSpeedUp's own phase tempo with each of the three histories (the
+recorded against the reconstructed ones: the same policy and targets, only the history
+differs); at 1x,
 Nominal's policies evaluated again (exactly Table I's execution: its trials, up to float
 rounding on another CPU model, and the executed speeds Table I's records predate)."""
 

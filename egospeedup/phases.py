@@ -198,3 +198,18 @@ def write_phase_table(
             for p in range(len(b) - 1):
                 w.writerow([demo, phase_names[p] if phase_names else p, b[p], b[p + 1]])
     return path
+
+
+def recorded_fps(table: str | Path) -> tuple[float, Path] | None:
+    """The frame rate ``segment-human --fps`` recorded beside a phase table (its
+    ``<table>.json`` sidecar, ``config.fps``) and the sidecar's path; None where the table
+    has no such sidecar (written by hand, or by another tool) or it records no rate."""
+    import json
+
+    side = Path(table).with_name(Path(table).name + ".json")
+    try:
+        rec = json.loads(side.read_text(encoding="utf-8"))
+        fps = float(rec["config"]["fps"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return (fps, side) if np.isfinite(fps) and fps > 0 else None

@@ -122,19 +122,24 @@ def plot_eval(out_dir: Path, labels: list[str], aggs: list[dict], task: str) -> 
     save_figure(fig, out_dir / "success_time.png", dpi=110)
 
     kinds = list(aggs[0]["failures"])
-    fig, ax = plt.subplots(figsize=(1.6 + 1.1 * len(labels), 4))
-    bottom = np.zeros(len(labels))
+    # horizontal bars: each method's name on its own line, however long the names are
+    fig, ax = plt.subplots(figsize=(6.4, 1.4 + 0.4 * len(labels)))
+    y = np.arange(len(labels))
+    left = np.zeros(len(labels))
     for k in kinds:
         vals = np.array([a["failures"].get(k, 0) for a in aggs], dtype=float)
-        ax.bar(labels, vals, bottom=bottom, label=k.replace("_", " "))
-        bottom += vals
-    for i, tot in enumerate(bottom):
-        ax.text(i, tot + 0.1, f"{int(tot)}", ha="center", va="bottom")
-    ax.set_ylabel(f"failed trials (of {aggs[0]['trials']})")
-    ax.set_ylim(0, max(aggs[0]["trials"], 1) * 1.08)
+        ax.barh(y, vals, left=left, label=k.replace("_", " "))
+        left += vals
+    n = max(aggs[0]["trials"], 1)
+    for i, tot in enumerate(left):
+        ax.text(tot + 0.01 * n, i, f"{int(tot)}", ha="left", va="center", fontsize=8)
+    ax.set_xlabel(f"failed trials (of {aggs[0]['trials']})")
+    ax.set_xlim(0, n * 1.08)
     from matplotlib.ticker import MaxNLocator
 
-    ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # trials are whole: no 0.25 ticks
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # trials are whole: no 0.25 ticks
+    ax.set_yticks(y, labels, fontsize=8)
+    ax.invert_yaxis()  # the table's order, top to bottom
     ax.set_title(f"{task}: failures by phase")
     ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)  # never over the bars
     fig.tight_layout()

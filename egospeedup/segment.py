@@ -34,11 +34,45 @@ class SegmentationError(ValueError):
     """The events needed for the 4-phase schema were not found (message says which)."""
 
 
+ROBOMIMIC_OBJECT = "object"
+"""robomimic's object-state observation: per object its position (3), quaternion (4) and
+its position (3) and, in most tasks, quaternion (4) relative to the end effector; 10 or
+14 values per object (Lift: 10; PickPlaceCan, NutAssemblySquare: 14)."""
+
+_ROBOT_PARTS = ("robot", "eef", "tcp", "ee_", "gripper", "joint", "finger", "hand")
+"""Name parts of a position observation that belongs to the robot, not an object."""
+
+
+def object_keys(keys: list[str]) -> list[str]:
+    """The observation keys that may hold object state, best first: ``*_poses`` and
+    ``*_keypoints``, robomimic's ``object``, then ``*_pos`` / ``*_position`` keys that do
+    not name a part of the robot (``robot0_eef_pos``, ``tcp_pos`` are left out)."""
+    first = [k for k in keys if k.endswith(("_poses", "_keypoints"))]
+    robo = [k for k in keys if k == ROBOMIMIC_OBJECT]
+    pos = [
+        k
+        for k in keys
+        if k.endswith(("_pos", "_position")) and not any(p in k.lower() for p in _ROBOT_PARTS)
+    ]
+    return first + robo + pos
+
+
 def object_points(key: str, values: np.ndarray) -> np.ndarray:
     """(T, K, 3) object points from an observation: ``*_poses`` (T, 7K: pos + quat per
-    object) or ``*_keypoints`` / ``*_pos`` (T, 3K)."""
+    object), robomimic's ``object`` (T, 14K or 10K: the first 3 of each object's block,
+    its position; :data:`ROBOMIMIC_OBJECT`) or ``*_keypoints`` / ``*_pos`` (T, 3K)."""
     v = np.asarray(values, dtype=np.float64)
     v = v.reshape(v.shape[0], -1)
+    if key == ROBOMIMIC_OBJECT:
+        D = v.shape[1]
+        block = 14 if D % 14 == 0 else 10 if D % 10 == 0 else None
+        if block is None:
+            raise SegmentationError(
+                f"obs/{key} has {D} values per step; expected robomimic's object state, 10 or "
+                "14 per object (position, quaternion, and relative to the end effector); pass "
+                "--object-key with an observation of object positions"
+            )
+        return v.reshape(v.shape[0], -1, block)[:, :, :3]
     if key.endswith("_poses"):
         if v.shape[1] % 7:
             raise SegmentationError(
@@ -186,13 +220,21 @@ class SegmentPlan:
     channel: int | None
     """Channel of ``key`` holding the gripper state: the onset signal (``gripper``), or
     the channel left out of the arm state (``motion``)."""
+    fallback: bool = False
+    """``--onset auto`` found no object or gripper state and fell back to arm motion."""
 
     def describe(self, action_names: list[str] | None = None) -> str:
         g = action_names[self.grip_index] if action_names else f"index {self.grip_index}"
         src = {
             "object": f"object motion in obs/{self.key}",
             "gripper": f"the gripper state settling (obs/{self.key}[{self.channel}])",
-            "motion": f"the arm state moving (obs/{self.key})",
+            "motion": f"the arm state moving (obs/{self.key})"
+            + (
+                "; no object observation found (--object-key names one: an arm that starts "
+                "carrying late gives a long grasp)"
+                if self.fallback
+                else ""
+            ),
         }[self.onset]
         return f"grasp/release from the gripper command (action {g}); manipulation onset from {src}"
 
@@ -246,11 +288,7 @@ def plan_segmentation(
     obs = grp.get("obs")
     keys = list(obs) if obs is not None else []
     if onset in ("auto", "object"):
-        found = (
-            [object_key]
-            if object_key
-            else [k for k in keys if k.endswith(("_poses", "_keypoints"))]
-        )
+        found = [object_key] if object_key else object_keys(keys)
         if object_key and object_key not in keys:
             raise InputError(
                 robot_path,
@@ -263,7 +301,8 @@ def plan_segmentation(
             raise InputError(
                 robot_path,
                 f"episode {first!r}",
-                f"no object-state observation (obs/*_poses or obs/*_keypoints) among {', '.join(keys) or 'none'}; "
+                "no object-state observation (obs/*_poses, *_keypoints, object, or an "
+                f"object's *_pos) among {', '.join(keys) or 'none'}; "
                 "pass --object-key, or --onset gripper or motion",
             )
     if onset in ("auto", "gripper") and act_names:
@@ -287,7 +326,7 @@ def plan_segmentation(
     gname = act_names[gi] if act_names else None
     arm_names = names.get(f"obs/{arm}", [])
     skip = arm_names.index(gname) if gname in arm_names else None  # not the gripper itself
-    return SegmentPlan(gi, "motion", arm, skip)
+    return SegmentPlan(gi, "motion", arm, skip, fallback=onset == "auto")
 
 
 def segment_file(
@@ -362,14 +401,51 @@ def segment_file(
     return out, desc
 
 
+def table_phase_names(
+    robot_path: str | Path, phase_names: tuple[str, ...] | None = None
+) -> tuple[str, ...]:
+    """The phase names a robot phase table gets: ``phase_names`` (four distinct names)
+    where given, else the file's (:func:`phase_names_of`).
+
+    Raises:
+        UsageError: not four distinct names, or names other than the four the robot file
+            already records (its schema, which every other table must follow).
+    """
+    if phase_names is None:
+        return phase_names_of(robot_path)
+    names = tuple(n.strip() for n in phase_names)
+    if len(names) != 4 or len(set(names)) != 4 or not all(names):
+        raise UsageError(
+            f"--phase-names {','.join(names)!r}: expected four distinct names (approach, "
+            "grasp, manipulation and release phases)"
+        )
+    from egospeedup.episodes import decode_names
+
+    with open_robot_file(Path(robot_path)) as f:
+        attrs = f["data"].attrs
+        own = decode_names(attrs["phase_names"]) if "phase_names" in attrs else None
+    if own and tuple(own) != names:
+        raise UsageError(
+            f"--phase-names {','.join(names)}: {robot_path} names its phases "
+            f"{','.join(own)} (its schema); leave --phase-names out or give those"
+        )
+    return names
+
+
 def segment_to_csv(
-    robot_path: str | Path, out_path: str | Path, **kwargs
-) -> tuple[dict[str, np.ndarray], str]:
-    """Segment a robot file and write the phase table CSV (phase names as the schema)."""
+    robot_path: str | Path,
+    out_path: str | Path,
+    phase_names: tuple[str, ...] | None = None,
+    **kwargs,
+) -> tuple[dict[str, np.ndarray], str, tuple[str, ...]]:
+    """Segment a robot file and write the phase table CSV; its phase names are
+    ``phase_names`` where given, else the file's schema (:func:`table_phase_names`).
+    Returns the boundaries, what the onset was read from, and the names written."""
     check_output_path(out_path, [robot_path])
+    names = table_phase_names(robot_path, phase_names)
     boundaries, desc = segment_file(robot_path, **kwargs)
-    write_phase_table(out_path, boundaries, phase_names_of(robot_path))
-    return boundaries, desc
+    write_phase_table(out_path, boundaries, names)
+    return boundaries, desc, names
 
 
 DEGENERATE_STEPS = 2

@@ -294,6 +294,56 @@ def running_median(x: NDArray[np.floating], width: int) -> NDArray[np.float64]:
     return np.where(n > 0, 0.5 * (lo + hi), np.nan)
 
 
+CONTRAST = 4.0
+"""The pinch's open and closed levels (90th and 10th percentiles of the smoothed aperture)
+must differ by at least this many times the tracks' noise (:func:`track_noise`): a pinch
+that only noise opens and closes, e.g. a fingertip the tracker lost and placed at a fixed
+offset, is refused instead of segmented. A 40 mm pinch stays above it up to 5 mm of noise
+per coordinate (tested)."""
+
+MIN_PHASE_FRAMES = 3
+"""A human phase shorter than this many frames is a misfired event, not a tempo: the demo
+is refused (``--skip-failed`` leaves it out) rather than let into every robot episode's
+mean ratio."""
+
+PHASE_SPANS = ("approach (start to grasp)", "grasp (grasp to manipulation onset)",
+               "manipulation (onset to release)", "release (release to end)")  # fmt: skip
+
+
+def track_noise(raw: NDArray[np.floating], width: int) -> float:
+    """A robust noise level of a tracked signal (T,) (NaN where lost): 1.4826 x the median
+    absolute deviation of its residual from its running median over ``width`` frames (the
+    standard deviation for Gaussian noise, untouched by a few glitches)."""
+    res = np.asarray(raw, dtype=np.float64) - running_median(raw, max(width, 3) | 1)
+    res = res[np.isfinite(res)]
+    if res.size == 0:
+        return 0.0
+    return float(1.4826 * np.median(np.abs(res - np.median(res))))
+
+
+GLITCH = 5.0
+"""A tracked frame further than this many noise levels from its running median is a
+glitch (:func:`reject_glitches`)."""
+
+
+def reject_glitches(raw: NDArray[np.floating], width: int) -> NDArray[np.float64]:
+    """``raw`` (T,) with its glitches marked lost (NaN): the frames further than
+    :data:`GLITCH` x :func:`track_noise` from the running median over ``width`` frames.
+
+    The running median alone removes a single-frame glitch, but beside a lost frame its
+    window holds an even number of values, whose mean drags an edge a frame or two early;
+    a glitch taken out first leaves the median with the true values around the edge. A
+    step or a ramp lies on its own running median and is never taken out."""
+    x = np.asarray(raw, dtype=np.float64)
+    if width <= 1:
+        return x.copy()
+    sigma = track_noise(x, width)
+    res = np.abs(x - running_median(x, width))
+    if sigma <= 0:
+        return x.copy()
+    return np.where(res > GLITCH * sigma, np.nan, x)
+
+
 HYSTERESIS = 0.3
 """The pinch counts as closed below ``closed + 0.3 (open - closed)`` and as open again
 above ``open - 0.3 (open - closed)``: two thresholds, so noise around one level cannot
@@ -395,12 +445,19 @@ def segment_tracks(
             f"the pinch is untracked in {lost.mean():.0%} of its {T} frames "
             f"(at most {cfg.max_missing:.0%})"
         )
-    a = fill_gaps(running_median(raw, cfg.median))
+    a = fill_gaps(running_median(reject_glitches(raw, cfg.median), cfg.median))
     smooth = _moving_average(a, cfg.median)  # for the crossings only; the knee reads ``a``
     lo_level, hi_level = np.percentile(smooth, [10, 90])
     if not hi_level > lo_level:
         raise SegmentationError("the pinch never closes (its aperture does not change)")
     span = hi_level - lo_level
+    noise = track_noise(raw, cfg.median)
+    if span < CONTRAST * noise:
+        raise SegmentationError(
+            f"the pinch hardly opens and closes: its open and closed levels differ by "
+            f"{span:.3g}, {span / noise:.1f} times the tracks' noise ({noise:.2g}; at least "
+            f"{CONTRAST:g} expected); a fingertip the tracker lost?"
+        )
     c = sustained(smooth < lo_level + HYSTERESIS * span, 1, cfg.debounce)
     if c is None:
         raise SegmentationError("no closing of the pinch found")
@@ -436,7 +493,16 @@ def segment_tracks(
             f"events out of order: grasp {grasp}, manipulation {onset}, release {release}, "
             f"{T} frames"
         )
-    return np.array([0, grasp, onset, release, T], dtype=np.int64), source
+    b = np.array([0, grasp, onset, release, T], dtype=np.int64)
+    short = [(span, int(n)) for span, n in zip(PHASE_SPANS, np.diff(b)) if n < MIN_PHASE_FRAMES]
+    if short:
+        raise SegmentationError(
+            "phase(s) too short to carry a tempo: "
+            + ", ".join(f"{span} {n} frame(s)" for span, n in short)
+            + f" (at least {MIN_PHASE_FRAMES} expected; boundaries {b.tolist()}); check "
+            "--tolerance, --median and the tracks"
+        )
+    return b, source
 
 
 @dataclass
@@ -448,9 +514,45 @@ class HumanSegmentation:
     sources: dict[str, str]
     failed: dict[str, str]
     config: HumanSegmentConfig
+    warnings: list[str] = field(default_factory=list)
+    """What looks wrong about the input though it segmented (:func:`unit_warnings`)."""
 
     def to_dict(self) -> dict:
-        return {"config": asdict(self.config), "sources": self.sources, "failed": self.failed}
+        return {
+            "config": asdict(self.config),
+            "sources": self.sources,
+            "failed": self.failed,
+            "warnings": self.warnings,
+        }
+
+
+PIXEL_SCALE = 10.0
+"""Coordinates beyond this magnitude are not metres from a camera or a world origin."""
+
+
+def unit_warnings(tracks: Mapping[str, Tracks], cfg: HumanSegmentConfig) -> list[str]:
+    """Warnings about the tracks' unit for ``--normalise none``, whose ``--tolerance`` is
+    in the tracks' unit (metres by default): 2-D tracks (image coordinates) and
+    coordinates beyond :data:`PIXEL_SCALE` (pixels)."""
+    if cfg.normalise != "none":
+        return []
+    first = next(iter(tracks.values()))
+    dims = first.points["thumb"].shape[1]
+    scale = float(np.nanmedian([np.nanmax(np.abs(t.points["thumb"])) for t in tracks.values()]))
+    out = []
+    if scale > PIXEL_SCALE:
+        out.append(
+            f"the tracks' coordinates reach {scale:.0f} (median over demos): pixels, not "
+            f"metres, yet --tolerance {cfg.tolerance:g} is in their unit; use --normalise "
+            "hand --tolerance 0.1 (needs wrist_* and mcp_*) or a tolerance in pixels"
+        )
+    elif dims == 2:
+        out.append(
+            f"2-D tracks with --normalise none: --tolerance {cfg.tolerance:g} is in image "
+            "units, and a hand moving in depth changes its pinch in the image; "
+            "--normalise hand --tolerance 0.1 is made for 2-D tracks"
+        )
+    return out
 
 
 def segment_keypoints(
@@ -476,7 +578,7 @@ def segment_keypoints(
             failed[demo] = str(exc)
     if not out:
         raise InputError(path, "", "no demo could be segmented: " + "; ".join(failed.values()))
-    return HumanSegmentation(out, sources, failed, cfg)
+    return HumanSegmentation(out, sources, failed, cfg, unit_warnings(tracks, cfg))
 
 
 def phase_summary(

@@ -157,7 +157,15 @@ def test_report_tempo_figure_sources_and_tempo_data(tmp_path, cli, monkeypatch):
     rc, _, err = cli("report", a, b, "-o", tmp_path / "o0")
     assert rc == 0, err
     assert drawn == {"block": {"SpeedAug-prior": (1.0, 3.0)}}  # egospeedup's run is gone
+    assert "tempo.png leaves out block's egospeedup, global2x" in err
     drawn.clear()
+    # again over an existing figure (a fresh clone's tracked one): it is kept, not
+    # replaced by one without the curves whose data is not at hand
+    (tmp_path / "o0" / "tempo.png").write_bytes(b"tracked")
+    rc, _, err = cli("report", a, b, "-o", tmp_path / "o0", "--force")
+    assert rc == 0, err
+    assert drawn == {} and (tmp_path / "o0" / "tempo.png").read_bytes() == b"tracked"
+    assert "tempo.png kept as it is" in err and "--tempo-data" in err
     # named on the command line (TASK may be left out: one task), in the tables' order
     rc, _, err = cli(
         "report", a, b, "-o", tmp_path / "o1", "--tempo-data", f"egospeedup={ego}",
@@ -337,8 +345,12 @@ def _t(member, config, ok):
 
 
 def test_seed_aware_intervals_by_hand():
-    from egospeedup.eval.seed_report import every_seed
-    from egospeedup.eval.stats import paired_seed_bootstrap, per_seed_successes, seed_bootstrap
+    from egospeedup.eval.stats import (
+        every_seed,
+        paired_seed_bootstrap,
+        per_seed_successes,
+        seed_bootstrap,
+    )
 
     all_ok = [_t(0, c, True) for c in range(10)]
     assert seed_bootstrap(all_ok) == (1.0, 1.0)
@@ -381,5 +393,72 @@ def test_the_tracked_tables_are_what_report_writes(tmp_path):
         "table1_exec.md",
         "speeds.md",
         "seeds.md",
+        "machines.md",
     ):
         assert (tmp_path / name).read_text() == (root / name).read_text(), name
+
+
+def _seeded(path, task, methods, machines=None, host=None):
+    """methods: label -> {member: [success per configuration]}; machines: label -> the
+    CPU that trained each run (train's provenance, as eval records it)."""
+    trials, runs, inputs = [], [], {}
+    for label, by_member in methods.items():
+        for m, res in by_member.items():
+            for c, ok in enumerate(res):
+                trials.append(
+                    {"run": label, "config": c, "member": m, "seed": 0, "success": ok,
+                     "time": 5.0 if ok else None, "failure": None if ok else "picking"}
+                )  # fmt: skip
+        dirs = [f"runs/{label}/seed{m}" for m in by_member]
+        runs.append({"label": label, "failures": {"picking": 0}, "run_dirs": dirs})
+        cpus = (machines or {}).get(label, [None] * len(dirs))
+        inputs[label] = {
+            "runs": [
+                {"run_dir": d, "checkpoint_sha256": d, **({"trained_on": c} if c else {})}
+                for d, c in zip(dirs, cpus)
+            ]
+        }
+    prov = {"config": {"task": task}, "inputs": inputs, **({"host_cpu": host} if host else {})}
+    path.mkdir(parents=True, exist_ok=True)
+    (path / "eval.json").write_text(
+        json.dumps({"provenance": prov, "runs": runs, "trials": trials})
+    )
+    return path
+
+
+def test_against_table_shows_the_seed_aware_interval_and_every_seed(tmp_path):
+    from egospeedup.eval.report import against_table
+
+    ref = {0: [False] * 10, 1: [False] * 10}
+    better = {0: [True] * 10, 1: [True] * 10}  # +100 on each seed, every pair
+    mixed = {0: [True] * 10, 1: [False] * 10}  # +100 on seed 0, 0 on seed 1
+    e = load_evaluation(
+        _seeded(tmp_path / "e", "block", {"egospeedup": ref, "a": better, "b": mixed})
+    )
+    text = against_table([e], "egospeedup")
+    rows = {
+        r.split("|")[1].strip(): [c.strip() for c in r.split("|")[2:-1]]
+        for r in text.splitlines()
+        if r.startswith("| ") and "---" not in r
+    }
+    assert rows["a"][0] == "20/20 (10+10)" and rows["b"][0] == "10/20 (10+0)"
+    assert rows["b"][1].startswith("+50 pp")
+    assert rows["a"][3] == "higher" and rows["b"][3] == "mixed"
+    assert rows["a"][2] == "[+100, +100]"
+    # b's replicates: seed 0 drawn twice (+100), seed 1 twice (0), or one each (+50);
+    # within a seed every pair differs alike, so these three values are all there are
+    assert rows["b"][2] == "[+0, +100]"
+    assert "95 % over seeds" in text
+
+
+def test_machines_table_from_the_records(tmp_path):
+    from egospeedup.eval.seed_report import machines_table
+
+    old = _seeded(tmp_path / "old", "block", {"nominal": {0: [True], 1: [True]}})
+    new = _seeded(
+        tmp_path / "new", "block", {"egospeedup": {0: [True], 1: [False]}},
+        machines={"egospeedup": ["AMD EPYC", "Intel Xeon"]}, host="AMD EPYC",
+    )  # fmt: skip
+    text = machines_table([load_evaluation(old), load_evaluation(new)], {})
+    assert "| block | nominal | seed0, seed1: not recorded | not recorded |" in text
+    assert "| block | egospeedup | seed0: AMD EPYC; seed1: Intel Xeon | AMD EPYC |" in text

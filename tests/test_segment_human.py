@@ -244,3 +244,94 @@ def test_the_bundled_human_tracks_give_the_bundled_phases(tmp_path, cli, task, n
     assert list(got.boundaries) == list(want.boundaries)
     diff = np.stack([got.boundaries[k] - want.boundaries[k] for k in want.boundaries])
     assert np.abs(diff).max() <= 2, np.abs(diff).max(0)
+
+
+def test_a_lost_fingertip_is_refused_not_segmented():
+    """A tracker that lost the index tip and placed it 8 cm from the thumb: the aperture is
+    noise around one level. It used to come out as a 2-frame grasp; now the demo is
+    refused, naming the pinch, with or without object columns."""
+    rng = np.random.default_rng(0)
+    for with_object in (False, True):
+        tr = hand_track(rng, 24, 60, 86, 110, with_object=with_object)
+        thumb = tr.points["thumb"]
+        tr.points["index"] = thumb + np.array([0.08, 0, 0]) + rng.normal(0, 0.002, thumb.shape)
+        with pytest.raises(Exception, match=r"hardly opens and closes.*lost"):
+            segment_tracks(tr)
+
+
+def test_a_genuine_pinch_in_heavy_noise_still_segments():
+    """5 mm of noise per coordinate on a 40 mm pinch is still a pinch (CONTRAST's margin)."""
+    for seed in range(10):
+        tr = hand_track(np.random.default_rng(seed), 20, 30, 60, 80, noise=0.005)
+        b, _ = segment_tracks(tr)
+        assert abs(b[1] - 20) <= 3 and abs(b[3] - 60) <= 3, b
+
+
+def test_a_phase_of_two_frames_refuses_the_demo(tmp_path, cli):
+    """A phase of two frames (here a recording that starts as the pinch closes) is not a
+    tempo; the demo is refused (named), and --skip-failed leaves it out with the reason,
+    instead of one bad demo entering every robot episode's mean ratio."""
+    rng = np.random.default_rng(5)
+    good = hand_track(rng, 20, 30, 60, 80)
+    quick = hand_track(rng, 2, 12, 50, 70, close_frames=1, dropout=0.0, glitches=0)
+    with pytest.raises(Exception, match=r"too short to carry a tempo: approach .* 2 frame"):
+        segment_tracks(quick)
+    kp = write_keypoints(tmp_path / "kp.csv", {"good": good, "quick": quick})
+    rc, _, err = cli("segment-human", kp, "-o", tmp_path / "h.csv")
+    assert rc != 0 and "demo 'quick'" in err and "too short" in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "h.csv").exists()
+    rc, so, err = cli("segment-human", kp, "-o", tmp_path / "h.csv", "--skip-failed")
+    assert rc == 0 and "demo 'quick' left out" in err and "1 demos" in so
+
+
+def test_glitch_rejection_keeps_edges_and_drops_spikes():
+    from egospeedup.segment_human import reject_glitches
+
+    rng = np.random.default_rng(1)
+    x = np.r_[np.full(20, 80.0), np.full(20, 40.0)] + rng.normal(0, 1.0, 40)
+    x[10] += 60  # a glitch
+    y = reject_glitches(x, 5)
+    assert np.isnan(y[10]) and np.isfinite(np.delete(y, 10)).all()  # the step stays
+
+
+def test_pixel_tracks_with_a_metre_tolerance_are_warned(tmp_path, cli):
+    rng = np.random.default_rng(3)
+    tracks = {}
+    for i in range(2):
+        tr = hand_track(rng, 20, 30, 60, 80, noise=0.0005)
+        tracks[f"h{i}"] = Tracks(tr.frames, {k: v[:, :2] * 2000.0 for k, v in tr.points.items()})
+    kp = write_keypoints(tmp_path / "px.csv", tracks)
+    rc, _, err = cli("segment-human", kp, "-o", tmp_path / "h.csv", "--tolerance", "20")
+    assert rc == 0, err
+    assert "pixels, not metres" in err and "--normalise hand" in err
+
+
+def test_the_rate_segment_human_records_reaches_tempo(tmp_path, cli):
+    """segment-human --fps 30 writes the rate into human.csv.json; tempo --time-base
+    seconds reads it there (and says so) instead of assuming 20 Hz."""
+    from tests.helpers import tiny_robot
+
+    rng = np.random.default_rng(2)
+    tracks = {f"h{i}": hand_track(rng, 20, 32, 60, 85) for i in range(2)}
+    kp = write_keypoints(tmp_path / "kp.csv", tracks)
+    human = tmp_path / "human.csv"
+    rc, _, err = cli("segment-human", kp, "-o", human, "--fps", "30")
+    assert rc == 0, err
+    T = 40
+    act = np.zeros((T, 7))
+    robot = tiny_robot(
+        tmp_path / "robot.h5",
+        {"demo_0": {"actions": act, "phase_boundaries": [0, 10, 20, 30, T]}},
+        phase_names=["approach", "grasp", "manipulate", "release"],
+        fps=10,
+    )
+    rc, out, err = cli("tempo", robot, human, "--time-base", "seconds", "-o", tmp_path / "t.csv")
+    assert rc == 0, err
+    assert "human rate 30 Hz" in out and "human.csv.json" in out
+    side = json.loads((tmp_path / "t.csv.json").read_text())
+    assert side["config"]["human_fps"] == 30.0
+    rc, _, err = cli(
+        "tempo", robot, human, "--time-base", "seconds", "--human-fps", "25",
+        "-o", tmp_path / "u.csv",
+    )  # fmt: skip
+    assert rc == 0 and "overrides the 30 Hz" in err

@@ -160,3 +160,98 @@ def test_segment_cli_prints_the_warning_on_stderr(cli, tmp_path):
     rc, _, err = cli("segment", example, "--onset", "motion", "-o", tmp_path / "p.csv")
     assert rc == 0 and "warning: phase 'grasp' has <= 2 steps" in err
     assert (tmp_path / "p.csv").is_file()
+
+
+def _unnamed_robot(path):
+    """Two episodes without /data phase_names, segmentable from block_poses."""
+    grip, pts = signals()
+    with h5py.File(path, "w") as f:
+        for name in ("demo_0", "demo_1"):
+            g = f.create_group(f"data/{name}")
+            g.create_dataset(
+                "actions", data=np.concatenate([np.zeros((20, 6)), grip[:, None]], axis=1)
+            )
+            poses = np.concatenate([pts.reshape(20, 2, 3), np.zeros((20, 2, 4))], axis=2)
+            g.create_dataset("obs/block_poses", data=poses.reshape(20, 14))
+    return path
+
+
+def test_readme_steps_with_own_phase_names(tmp_path, cli):
+    """README steps 1-3 on a robot file without phase_names: segment --phase-names gives
+    the robot table the human table's names, and tempo runs; without it, the mismatch
+    error blames the table that named the robot schema, not the robot file."""
+    robot = _unnamed_robot(tmp_path / "robot.h5")
+    human = tmp_path / "human.csv"
+    rows = ["demo,phase,start,end"]
+    for d in ("h0", "h1"):
+        for p, (a, b) in zip(
+            ("approach", "grasp", "place", "release"), ((0, 3), (3, 5), (5, 9), (9, 12))
+        ):
+            rows.append(f"{d},{p},{a},{b}")
+    human.write_text("\n".join(rows) + "\n")
+    rc, _, err = cli(
+        "segment", robot, "-o", tmp_path / "rp.csv", "--phase-names", "approach,grasp,place,release"
+    )
+    assert rc == 0, err
+    assert read_phase_table(tmp_path / "rp.csv").phase_names == (
+        "approach",
+        "grasp",
+        "place",
+        "release",
+    )
+    rc, _, err = cli(
+        "tempo", robot, human, "--robot-phases", tmp_path / "rp.csv", "-o", tmp_path / "t.csv"
+    )
+    assert rc == 0, err
+    rc, _, err = cli("segment", robot, "-o", tmp_path / "generic.csv")  # the generic names
+    assert rc == 0, err
+    rc, _, err = cli(
+        "tempo", robot, human, "--robot-phases", tmp_path / "generic.csv", "-o", tmp_path / "u.csv"
+    )
+    assert rc != 0 and len(err.strip().splitlines()) == 1
+    assert "named by" in err and "generic.csv" in err and "has no phase_names" in err
+    rc, _, err = cli("segment", robot, "-o", tmp_path / "x.csv", "--phase-names", "a,b,c")
+    assert rc == 2 and "four distinct names" in err
+
+
+def test_phase_names_other_than_the_files_own_are_refused(tmp_path, cli):
+    robot = _unnamed_robot(tmp_path / "robot.h5")
+    with h5py.File(robot, "a") as f:
+        f["data"].attrs["phase_names"] = ["approach", "grasp", "place", "release"]
+    rc, _, err = cli("segment", robot, "-o", tmp_path / "p.csv", "--phase-names", "a,b,c,d")
+    assert rc == 2 and "names its phases approach,grasp,place,release" in err
+    assert not (tmp_path / "p.csv").exists()
+
+
+def test_auto_onset_finds_object_pos_and_robomimic_object(tmp_path):
+    """--onset auto reads an object's *_pos (not the robot's own tcp/eef positions) and
+    robomimic's obs/object (its first 3 values per 10- or 14-value object block)."""
+    from egospeedup.segment import object_keys
+
+    keys = ["robot0_eef_pos", "tcp_pos", "object_pos", "joint_pos"]
+    assert object_keys(keys) == ["object_pos"]
+    assert object_keys(["object", "cube_pos", "block_poses"]) == [
+        "block_poses",
+        "object",
+        "cube_pos",
+    ]
+    grip, pts = signals()
+    obj = pts[:, 0]  # (T, 3): lifted from step 9
+    for key, values in (
+        ("object_pos", obj),
+        ("object", np.concatenate([obj, np.zeros((20, 4)), -obj], axis=1)),  # Lift: 10
+        ("object", np.concatenate([obj, np.zeros((20, 11))], axis=1)),  # Can: 14
+    ):
+        path = tmp_path / f"{key}_{values.shape[1]}.h5"
+        with h5py.File(path, "w") as f:
+            g = f.create_group("data/demo_0")
+            g.create_dataset(
+                "actions", data=np.concatenate([np.zeros((20, 6)), grip[:, None]], axis=1)
+            )
+            g.create_dataset(f"obs/{key}", data=values)
+            g.create_dataset("obs/robot0_eef_pos", data=np.zeros((20, 3)))
+        b, desc = segment_file(path)
+        assert b["demo_0"].tolist() == [0, 5, 9, 15, 20], key
+        assert f"obs/{key}" in desc
+    with pytest.raises(SegmentationError, match="10 or 14 per object"):
+        object_points("object", np.zeros((3, 9)))

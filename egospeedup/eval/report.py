@@ -30,8 +30,8 @@ from egospeedup.eval.results import (
     method_labels,
     success_stats,
 )
-from egospeedup.eval.seed_report import seed_table
-from egospeedup.eval.stats import paired_tests
+from egospeedup.eval.seed_report import machines_table, seed_table
+from egospeedup.eval.stats import every_seed, paired_seed_bootstrap, paired_tests
 
 ALPHA = 0.05
 """Significance level of the marks in every table."""
@@ -423,12 +423,15 @@ def against_table(
                 str(sum(t["success"] for t in mine if t["member"] == k)) for k in members
             )
             if m == reference:
-                d_succ, d_time = "-", "-"
+                d_succ, d_time, d_ci, d_every = "-", "-", "-", "-"
             else:
                 succ, time = paired_tests(mine, ref)
                 d = succ.get("mean_diff")
                 d_succ = "-" if d is None else f"{100 * d:+.0f} pp (p {_f(_p(succ), '.2g')})"
                 d_time = _f(_p(time), ".2g")
+                ci = paired_seed_bootstrap(mine, ref)
+                d_ci = "-" if ci is None else f"[{100 * ci[0]:+.0f}, {100 * ci[1]:+.0f}]"
+                d_every = every_seed(mine, ref)
             fails = {k: sum(t["failure"] == k for t in mine) for k in e.failure_kinds}
             g = grasp_summary(mine)
             rows.append(
@@ -436,6 +439,8 @@ def against_table(
                     names.get(m, m),
                     f"{st['successes']}/{st['trials']} ({seeds})",
                     d_succ,
+                    d_ci,
+                    d_every,
                     _f(st["mean"]),
                     d_time,
                     *[str(v) for v in fails.values()],
@@ -447,6 +452,8 @@ def against_table(
             "method",
             "succ. (per seed)",
             f"vs {names.get(reference, reference)}",
+            "95 % over seeds",
+            "every seed",
             "mean (s)",
             "p time",
             *e.failure_kinds,
@@ -457,7 +464,11 @@ def against_table(
             f"Paired over (configuration, training seed, sampling seed) with "
             f"{names.get(reference, reference)}: success difference in percentage points and "
             f"the two-sided paired t-test's p (p < {alpha} significant); p time over the "
-            "trials both succeeded. Grasp timing: medians over the trials that closed."
+            "trials both succeeded. 95 % over seeds: the difference's two-level bootstrap "
+            "interval (training seeds drawn with replacement, then the paired trials within "
+            "each; 2 000 replicates), which the trial-level p leaves out; every seed: higher "
+            "/ lower when the difference has that sign on each training seed, else mixed. "
+            "Grasp timing: medians over the trials that closed."
         )
         parts.append(
             render(header, rows, title=f"{task}: against {names.get(reference, reference)}",
@@ -509,11 +520,13 @@ def write_report(
     warn=None,
 ) -> list[Path]:
     """table1.md, table2.md, table1_beyond.md, table1_exec.md, grasp.md (where trials
-    carry grasp timing), speeds.md, seeds.md, tempo.png, success_speed.png and
+    carry grasp timing), speeds.md, seeds.md, machines.md, tempo.png, success_speed.png and
     failures.png in ``out_dir`` (and against_<LABEL>.md with ``against``,
     :func:`against_table`) from eval.json files
     (one per task). ``tempo_data``: :func:`parse_tempo_data` entries for the tempo figure,
-    checked before anything is written. ``warn``, when given, is called with one line for
+    checked before anything is written. An existing tempo.png is kept when some method's
+    tempo data is not at hand (a fresh clone holds the evaluations, not the training
+    files): the report never replaces the figure with one that lacks curves. ``warn``, when given, is called with one line for
     each figure or curve left out and why. Returns the paths written."""
     from egospeedup.atomic import atomic_output
 
@@ -586,6 +599,9 @@ def write_report(
     with atomic_output(out / "seeds.md") as tmp:
         tmp.write_text(seed_table(evals, shown), encoding="utf-8")
     written.append(out / "seeds.md")
+    with atomic_output(out / "machines.md") as tmp:
+        tmp.write_text(machines_table(evals, shown), encoding="utf-8")
+    written.append(out / "machines.md")
     found: dict[str, dict] = {k: {} for k in by}
     for e in evals:
         found[e.task].update(tempo_sources(e))
@@ -594,23 +610,34 @@ def write_report(
         srcs.update(given.get(task, {}))  # named on the command line: they take precedence
         srcs = same_tempo_as_base(srcs)
         sources[task] = {shown.get(m, m): srcs[m] for m in in_order(list(srcs), shown)}
-    if any(sources.values()):
+    missing = {
+        task: [
+            m
+            for m in e.labels
+            if m not in found[task]
+            and m not in given.get(task, {})
+            and registry.REGISTRY.get(m) is not None
+            and registry.REGISTRY[m].tempo_source != "none"
+        ]
+        for task, e in by.items()
+    }
+    kept = (out / "tempo.png").is_file() and any(missing.values())
+    if any(sources.values()) and not kept:
         thin = [name for _, name in ABLATIONS]
         written.append(plot_tempo_progress(out / "tempo.png", sources, thin=thin))
     if warn is not None:  # say which methods the tempo figure leaves out, and why
-        for task, e in by.items():
-            left = [
-                m
-                for m in e.labels
-                if m not in found[task]
-                and registry.REGISTRY.get(m) is not None
-                and registry.REGISTRY[m].tempo_source != "none"
-            ]
+        for task, left in missing.items():
             if left:
                 warn(
-                    f"tempo.png leaves out {task}: {', '.join(left)}: their training data is "
-                    "not at hand (name it with --tempo-data TASK:LABEL=FILE)"
+                    (
+                        "tempo.png kept as it is: a new one would lack "
+                        if kept
+                        else "tempo.png leaves out "
+                    )
+                    + f"{task}'s {', '.join(left)}: their training data is not at hand (a retimed "
+                    "method's: `egospeedup retime`, which `make paper` runs; AutoSpeed's ratio_tempo.h5: its training); name each with "
+                    "--tempo-data TASK:LABEL=FILE"
                 )
-        if not any(sources.values()):
+        if not any(sources.values()) and not kept:
             warn("no tempo.png: no evaluated method's training data is at hand")
     return written

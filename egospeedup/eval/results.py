@@ -33,6 +33,10 @@ class Evaluation:
     checkpoints: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     """The SHA-256 of each label's checkpoints (eval's provenance), where recorded: which
     policies were evaluated, whatever folder or working directory named them."""
+    machines: Mapping[str, dict] = field(default_factory=dict)
+    """Per label: ``trained`` (the CPU model that trained each run, in run order; None
+    where the run's record predates it) and ``evaluated`` (the CPU models that ran its
+    trials, once each; None where not recorded)."""
 
     def of(self, label: str) -> list[dict]:
         return [t for t in self.trials if t["run"] == label]
@@ -73,7 +77,16 @@ def load_evaluation(path: str | Path) -> Evaluation:
         for m in labels
         if isinstance(inputs.get(m), dict) and inputs[m].get("runs")
     }
-    return Evaluation(path, task, labels, trials, kinds, (path,), run_dirs, checkpoints)
+    host = d["provenance"].get("host_cpu")
+    machines = {}
+    for m in labels:
+        runs = (inputs.get(m) or {}).get("runs") if isinstance(inputs.get(m), dict) else None
+        runs = runs or [{} for _ in run_dirs[m]]
+        machines[m] = {
+            "trained": tuple(r.get("trained_on") for r in runs),
+            "evaluated": tuple(dict.fromkeys(r.get("evaluated_on", host) for r in runs)),
+        }
+    return Evaluation(path, task, labels, trials, kinds, (path,), run_dirs, checkpoints, machines)
 
 
 def same_policies(a: Evaluation, b: Evaluation, label: str) -> bool:
@@ -140,6 +153,22 @@ def by_task(evals: list[Evaluation]) -> dict[str, Evaluation]:
             have.sources + e.sources,
             {**e.run_dirs, **have.run_dirs},
             {**e.checkpoints, **have.checkpoints},
+            {
+                m: {
+                    "trained": (have.machines.get(m) or e.machines[m])["trained"],
+                    "evaluated": tuple(
+                        dict.fromkeys(
+                            (
+                                *(have.machines.get(m) or {}).get("evaluated", ()),
+                                *e.machines[m]["evaluated"],
+                            )
+                        )
+                    ),
+                }
+                if m in e.machines
+                else have.machines[m]
+                for m in {**have.machines, **e.machines}
+            },
         )
     return out
 

@@ -134,8 +134,9 @@ def check_run_for_task(
     environment, and its checkpoint must have trained all its configured steps.
 
     ``env_dims``: observation key -> size, as the task's environment produces them.
-    Returns ``{"trained_steps", "steps", "data_sha256", "horizon", "train_flow_steps"}``
-    for the report.
+    Returns ``{"trained_steps", "steps", "data_sha256", "horizon", "train_flow_steps",
+    "trained_on"}`` for the report (``trained_on``: the CPU or GPU model ``train``
+    recorded, None for runs that predate the record).
     """
     from egospeedup.policy.checkpoint import load_checkpoint, read_run_config
 
@@ -184,6 +185,7 @@ def check_run_for_task(
         "data_sha256": config["data"].get("sha256"),
         "horizon": int(model["horizon"]),
         "train_flow_steps": int(config["train"].get("flow_steps", 10)),
+        "trained_on": (config.get("provenance") or {}).get("host_cpu"),
     }
 
 

@@ -18,31 +18,12 @@ from collections.abc import Mapping
 from egospeedup import methods as registry
 from egospeedup.eval.results import Evaluation, by_task, in_order
 from egospeedup.eval.stats import (
+    every_seed,
     pair_key,
     paired_seed_bootstrap,
     per_seed_successes,
     seed_bootstrap,
 )
-
-
-def every_seed(a: list[dict], b: list[dict]) -> str:
-    """``higher`` / ``lower`` when ``a`` succeeds more / less often than ``b`` on every
-    training seed (over the trials paired within it), ``mixed`` otherwise, ``-`` without
-    pairs."""
-    ref = {pair_key(t): t for t in b}
-    signs = []
-    for m in sorted({t["member"] for t in a}):
-        pairs = [(t, ref[pair_key(t)]) for t in a if t["member"] == m and pair_key(t) in ref]
-        if pairs:
-            d = sum(bool(x["success"]) - bool(y["success"]) for x, y in pairs)
-            signs.append((d > 0) - (d < 0))
-    if not signs:
-        return "-"
-    if all(s > 0 for s in signs):
-        return "higher"
-    if all(s < 0 for s in signs):
-        return "lower"
-    return "mixed"
 
 
 def _diff_cell(a: list[dict], b: list[dict]) -> tuple[str, str]:
@@ -113,6 +94,51 @@ def seed_table(evals: list[Evaluation], names: Mapping[str, str]) -> str:
             "each drawn seed. With two training seeds an interval is wide when the seeds "
             "disagree: that spread is what the trial-level p-values of the other tables leave "
             "out. 'every seed': the difference has that sign on each training seed.",
+        ],
+        markdown=True,
+    )
+
+
+def _seed_name(run_dir: str | None, k: int) -> str:
+    from pathlib import PurePath
+
+    return PurePath(run_dir).name if run_dir else f"run {k}"
+
+
+def machines_table(evals: list[Evaluation], names: Mapping[str, str]) -> str:
+    """Which CPU model trained each training seed of each method, and which ran its
+    trials, from the records (``train``'s and ``eval``'s provenance; ``merge-evals``
+    keeps each pooled file's). Records made before the CPU was kept say so."""
+    from egospeedup.eval.report import render
+
+    rows = []
+    for task, e in by_task(evals).items():
+        for m in in_order(e.labels, dict(names)):
+            mach = e.machines.get(m, {})
+            dirs = list(e.run_dirs.get(m, ()))
+            trained = list(mach.get("trained", ()))
+            groups: dict[str, list[str]] = {}
+            for k, cpu in enumerate(trained):
+                who = cpu or "not recorded"
+                groups.setdefault(who, []).append(_seed_name(dirs[k] if k < len(dirs) else None, k))
+            rows.append(
+                [
+                    task,
+                    names.get(m, m),
+                    "; ".join(f"{', '.join(v)}: {k}" for k, v in groups.items()) or "-",
+                    ", ".join(c or "not recorded" for c in mach.get("evaluated", ())) or "-",
+                ]
+            )
+    return render(
+        ["task", "method", "trained on (per training seed)", "evaluated on"],
+        rows,
+        title="Which CPU model trained and evaluated each method",
+        notes=[
+            "From the records: the host CPU `train` wrote into each run's config.json and "
+            "`eval` into its eval.json ('not recorded': the record predates it). Another "
+            "CPU model rounds float32 kernels differently: a policy trained on it is another "
+            "draw of the same training, and a trial evaluated on it can end a few control "
+            "steps apart (`egospeedup compare` counts how many).",
         ],
         markdown=True,
     )

@@ -217,3 +217,23 @@ def paired_seed_bootstrap(
 def per_seed_successes(trials: list) -> list[tuple[int, int, int]]:
     """(training-seed index, successes, trials) per training seed, in seed order."""
     return [(m, int(sum(v.values())), len(v)) for m, v in sorted(_by_member(trials).items())]
+
+
+def every_seed(a: list[dict], b: list[dict]) -> str:
+    """``higher`` / ``lower`` when ``a`` succeeds more / less often than ``b`` on every
+    training seed (over the trials paired within it), ``mixed`` otherwise, ``-`` without
+    pairs."""
+    ref = {pair_key(t): t for t in b}
+    signs = []
+    for m in sorted({t["member"] for t in a}):
+        pairs = [(t, ref[pair_key(t)]) for t in a if t["member"] == m and pair_key(t) in ref]
+        if pairs:
+            d = sum(bool(x["success"]) - bool(y["success"]) for x, y in pairs)
+            signs.append((d > 0) - (d < 0))
+    if not signs:
+        return "-"
+    if all(s > 0 for s in signs):
+        return "higher"
+    if all(s < 0 for s in signs):
+        return "lower"
+    return "mixed"
