@@ -8,7 +8,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= out/demo
 
-.PHONY: install test test-slow lint format demo demo-train demo-policies paper-policies experiment paper paper-dry paper-smoke diagnosis docs example lerobot-example bench sweep data example-data clean
+.PHONY: install test test-slow lint format demo demo-train demo-policies paper-policies experiment paper paper-dry paper-smoke diagnosis docs example lerobot-example lerobot-check bench sweep data example-data clean
 
 install: $(STAMP)
 
@@ -149,11 +149,45 @@ lerobot-example: example
 	$(BIN)/egospeedup import-lerobot $(OUT)/lerobot/example_fast -o $(OUT)/lerobot/imported.h5 --force
 	$(BIN)/egospeedup segment $(OUT)/lerobot/imported.h5 --onset motion -o $(OUT)/lerobot/phases.csv --force
 
+# LeRobot's own loader and a stock LeRobot policy on the export: the bundled Block data
+# retimed (the EgoSpeedUp tempo) and exported with the robot state and the object state
+# as LeRobot's observation.state / observation.environment_state, then in a side
+# environment (.venv-lerobot, about 5.6 GB: `lerobot-dataset`'s torchvision needs the
+# registry's torch build with its CUDA libraries; a +cpu torch lacks the libraries
+# torchvision's operators link against) opened with LeRobotDataset (every frame, episode
+# boundaries and stats checked against egospeedup's resampling, one chunked sample drawn)
+# and trained 20 steps with the `lerobot` package's ACT on the CPU. `lerobot` itself pins
+# torch < 2.11, so it is installed without its requirements, beside the few its ACT
+# training imports.
+LRVENV := .venv-lerobot
+LR := $(OUT)/lerobot-check
+LEROBOT_PKGS ?= "torch===2.13.0" "torchvision===0.28.0" "lerobot-dataset==0.4.4"
+LEROBOT_POLICY_PKGS ?= "draccus==0.10.0" "einops>=0.8,<0.9" safetensors accelerate \
+	"diffusers>=0.27.2,<0.36.0" pyserial "gymnasium>=1.1.1,<2.0.0" \
+	"huggingface-hub[cli,hf-transfer]>=0.34.2,<0.36.0"
+LR_STATE := joint_pos,gripper,tcp_pos
+LR_ENV := block_poses,block_rel,tray_pos,tray_rel
+$(LRVENV)/.installed:
+	test -x $(LRVENV)/bin/python || $(PYTHON) -m venv $(LRVENV)
+	$(LRVENV)/bin/pip install --quiet --disable-pip-version-check $(LEROBOT_PKGS)
+	$(LRVENV)/bin/pip install --quiet --disable-pip-version-check --no-deps "lerobot==0.4.4"
+	$(LRVENV)/bin/pip install --quiet --disable-pip-version-check $(LEROBOT_POLICY_PKGS)
+	touch $@
+
+lerobot-check: install $(LRVENV)/.installed
+	rm -rf $(LR) && mkdir -p $(LR)
+	$(BIN)/egospeedup tempo data/block/robot.h5 data/block/human.csv -o $(LR)/tempo.csv
+	$(BIN)/egospeedup retime data/block/robot.h5 --tempo $(LR)/tempo.csv -o $(LR)/retimed.h5
+	$(BIN)/egospeedup export-lerobot $(LR)/retimed.h5 -o $(LR)/dataset --state $(LR_STATE) --env-state $(LR_ENV)
+	$(PY) bench/lerobot_check.py expect $(LR)/retimed.h5 $(LR)/expected.npz $(LR_STATE) $(LR_ENV)
+	$(LRVENV)/bin/python bench/lerobot_check.py load $(LR)/dataset $(LR)/expected.npz
+	$(LRVENV)/bin/python bench/lerobot_check.py train $(LR)/dataset
+
 example-data: install
 	$(PY) -m egospeedup.synthetic data/example
 
 clean:
-	rm -rf $(VENV) out .pytest_cache .ruff_cache *.egg-info
+	rm -rf $(VENV) $(LRVENV) out .pytest_cache .ruff_cache *.egg-info
 
 PAPER ?= runs/paper
 PAPER_CONFIG ?=

@@ -51,7 +51,7 @@ if [[ "${1:-}" == "--exec" ]]; then
     $EXE eval "$OUT/policies/nominal/seed2" --task block --trials "$TRIALS" --workers 2 \
       --exec-tempo "$OUT/tempo.csv" --exec-history "${h#*:}" --label "exec_ego_${h%%:*}" \
       -o "$ev" --force >"$OUT/logs/eval_seed2_exec_ego_${h%%:*}.log" 2>&1
-    echo "exec_ego_${h%%:*}: $(grep -m1 "^exec_ego" "$ev/table.md")"
+    echo "$(grep -m1 "| exec_ego_${h%%:*} |" "$ev/table.md")"
   done
   exit 0
 fi
@@ -147,5 +147,5 @@ for name in "${names[@]}"; do
     $EXE eval "$src" --task block --trials "$TRIALS" --workers 2 -o "$ev" --label "$name" \
       >"$OUT/logs/${EVAL}_$name.log" 2>&1
   fi
-  echo "$name: $(grep -m1 "^$name" "$ev/table.md" 2>/dev/null || echo done)"
+  echo "$(grep -m1 "| $name |" "$ev/table.md" 2>/dev/null || echo "$name: no table")"
 done

@@ -1328,6 +1328,22 @@ def export_lerobot_(
             show_default=False,
         ),
     ] = None,
+    state: Annotated[
+        str | None,
+        typer.Option(
+            help="Observations to concatenate, in order, into observation.state (the robot's "
+            "state a stock LeRobot policy reads), e.g. joint_pos,gripper.",
+            show_default=False,
+        ),
+    ] = None,
+    env_state: Annotated[
+        str | None,
+        typer.Option(
+            help="Observations to concatenate into observation.environment_state (object "
+            "state; ACT and Diffusion Policy need it or images), e.g. block_poses.",
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Write a LeRobot v3.0 dataset resampled in time by the file's retimed tempo.
 
@@ -1335,11 +1351,16 @@ def export_lerobot_(
     interpolated there, the action a(s_k + v(s_k) - 1). A stock LeRobot policy trained
     on it at the original fps executes the retimed tempo.
 
-    Example: egospeedup export-lerobot retimed.h5 -o ~/so101_pick_fast
+    Example: egospeedup export-lerobot retimed.h5 -o ~/block_fast --state joint_pos,gripper --env-state block_poses
     """
     from egospeedup.lerobot import export_lerobot
 
-    s = export_lerobot(retimed, output, task=task, progress=True)
+    def keys(text: str | None) -> tuple[str, ...]:
+        return tuple(k.strip() for k in text.split(",") if k.strip()) if text else ()
+
+    s = export_lerobot(
+        retimed, output, task=task, state=keys(state), env_state=keys(env_state), progress=True
+    )
     typer.echo(
         f"wrote {s.path}: {s.episodes} episodes, {s.frames} frames (from {s.source_frames})"
         + (f", videos {', '.join(s.videos)}" if s.videos else "")

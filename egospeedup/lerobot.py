@@ -433,8 +433,53 @@ class ExportSummary:
     videos: list[str]
 
 
+STATE = OBS_PREFIX + "state"
+ENV_STATE = OBS_PREFIX + "environment_state"
+"""LeRobot's standard low-dimensional inputs: the robot's state and the environment's
+(e.g. object poses). Its stock policies read these two keys (ACT and Diffusion Policy
+need images or ``observation.environment_state`` beside ``observation.state``)."""
+
+
+def _feature_groups(
+    numeric: list[str], fname: dict[str, str], state: tuple[str, ...], env: tuple[str, ...]
+) -> dict[str, list[str]]:
+    """Output feature -> the obs keys concatenated into it: ``state`` into :data:`STATE`,
+    ``env`` into :data:`ENV_STATE`, every other numeric key alone.
+
+    Raises:
+        UsageError: an unknown or repeated key, or a group that would replace a feature.
+    """
+    chosen = [*state, *env]
+    unknown = [k for k in chosen if k not in numeric]
+    if unknown:
+        raise UsageError(
+            f"--state/--env-state name {', '.join(unknown)}, not a numeric observation; "
+            f"expected some of {', '.join(numeric) or 'none'}"
+        )
+    twice = sorted({k for k in chosen if chosen.count(k) > 1})
+    if twice:
+        raise UsageError(f"--state/--env-state name {', '.join(twice)} more than once")
+    out = {fname[k]: [k] for k in numeric if k not in chosen}
+    for target, keys in ((STATE, state), (ENV_STATE, env)):
+        if not keys:
+            continue
+        if target in out:
+            raise UsageError(
+                f"the file already has a feature {target} (obs/{out[target][0]}); leave it out "
+                f"of --state/--env-state or let it be {target}"
+            )
+        out[target] = list(keys)
+    return out
+
+
 def export_lerobot(
-    retimed: str | Path, out_dir: str | Path, *, task: str | None = None, progress: bool = False
+    retimed: str | Path,
+    out_dir: str | Path,
+    *,
+    task: str | None = None,
+    state: tuple[str, ...] = (),
+    env_state: tuple[str, ...] = (),
+    progress: bool = False,
 ) -> ExportSummary:
     """A retimed robot file -> a LeRobot v3.0 dataset resampled in time by its tempo.
 
@@ -443,9 +488,15 @@ def export_lerobot(
     ``a(s_k + v(s_k) - 1)``, the first entry of the retimed chunk at ``s_k``. A stock
     policy trained on it at the original fps executes the human-informed tempo.
 
+    Each numeric ``obs/<key>`` becomes ``observation.<key>``, except the keys in ``state``
+    and ``env_state``, concatenated in the given order into :data:`STATE` and
+    :data:`ENV_STATE` (their ``names`` concatenated alike), the two inputs LeRobot's stock
+    policies read.
+
     Raises:
         InputError: a file without per-step ``tempo`` (not retimed) or bad episodes.
-        UsageError: the output exists.
+        UsageError: the output exists, or ``state`` / ``env_state`` name a key that is not
+            a numeric observation, name one twice, or would replace a feature of that name.
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -479,6 +530,7 @@ def export_lerobot(
             k: inv.get(f"obs/{k}", feature_name(k) if k not in cams else OBS_PREFIX + "images." + k)
             for k in obs_keys
         }
+        groups = _feature_groups(numeric, fname, tuple(state), tuple(env_state))
         task_text = (
             task
             or next(iter(json.loads(d.attrs.get("lerobot_tasks", "{}")).values()), None)
@@ -491,7 +543,7 @@ def export_lerobot(
         )
         try:
             columns: dict[str, list] = {
-                c: [] for c in ["action", *[fname[k] for k in numeric], *FRAME_COLUMNS]
+                c: [] for c in ["action", *groups, *FRAME_COLUMNS]
             }
             episodes_rows, frames_all, stats_acc = [], 0, {}
             cam_frames: dict[str, list[np.ndarray]] = {k: [] for k in cams}
@@ -505,10 +557,12 @@ def export_lerobot(
                     act = _at(a, s + vs - 1.0).astype(np.float32)
                     K = len(s)
                     ep_cols = {"action": act}
-                    for k in numeric:
-                        ep_cols[fname[k]] = _at(np.asarray(g["obs"][k][()], np.float64), s).astype(
-                            np.float32
-                        )
+                    for name, keys in groups.items():
+                        parts = [
+                            _at(np.asarray(g["obs"][k][()], np.float64), s).reshape(K, -1)
+                            for k in keys
+                        ]
+                        ep_cols[name] = np.concatenate(parts, axis=1).astype(np.float32)
                     for k in cams:
                         near = np.minimum(np.rint(s).astype(int), len(v) - 1)
                         cam_frames[k].append(np.asarray(g["obs"][k][()])[near])
@@ -547,16 +601,21 @@ def export_lerobot(
                     frames_all += K
                     bar.update(1)
             features = {}
-            for name in ["action", *[fname[k] for k in numeric]]:
+            for name in ["action", *groups]:
                 dim = len(columns[name][0])
-                src = src_feats.get(name, {})
-                features[name] = {
-                    "dtype": "float32",
-                    "shape": [dim],
-                    "names": src.get("names")
-                    if src.get("names") is not None
-                    else [f"{name}_{i}" for i in range(dim)],
-                }
+                parts = groups.get(name, [None])
+                names: list = []
+                for k in parts:
+                    src = src_feats.get(fname[k] if k is not None else name, {})
+                    n = len(columns[name][0]) if k is None else first["obs"][k][0].size
+                    own = src.get("names")
+                    label = fname[k] if k is not None else name
+                    names += (
+                        list(own)
+                        if own is not None and len(own) == n
+                        else [f"{label}_{i}" for i in range(n)]
+                    )
+                features[name] = {"dtype": "float32", "shape": [dim], "names": names}
             for k in cams:
                 h, w, c = cam_frames[k][0].shape[1:]
                 features[fname[k]] = {
@@ -577,6 +636,8 @@ def export_lerobot(
                 if name in FRAME_COLUMNS:
                     typ = pa.float32() if name == "timestamp" else pa.int64()
                     arrays[name] = pa.array(vals, type=typ)
+                elif len(vals[0]) == 1:  # shape (1,): a scalar column, as LeRobot reads it
+                    arrays[name] = pa.array([x[0] for x in vals], type=pa.float32())
                 else:
                     arrays[name] = pa.array(vals, type=pa.list_(pa.float32()))
             data_path = tmp / V3_DATA_PATH.format(chunk_index=0, file_index=0)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -243,3 +244,58 @@ def test_round_trip_import_retime_export_import(tmp_path, cli):
     assert rc == 2 and "already exists" in err
     rc, _, err = cli("export-lerobot", tmp_path / "r.h5", "-o", tmp_path / "y")
     assert rc == 1 and "needs a retimed file" in err and not (tmp_path / "y").exists()
+
+
+def test_a_one_value_feature_is_a_scalar_column(tmp_path, cli):
+    """LeRobot maps a feature of shape (1,) to a scalar `datasets.Value`: a list column
+    there fails `LeRobotDataset` with "Couldn't cast array of type list<element: float> to
+    float" (found by `make lerobot-check`). The export writes such a feature as a scalar
+    column, wider ones as lists, and import reads both back."""
+    import pyarrow.parquet as pq
+
+    ex = Path(__file__).resolve().parents[1] / "data" / "example"
+    rc, _, err = cli("retime", ex / "robot.h5", "--factor", 2, "-o", tmp_path / "g.h5")
+    assert rc == 0, err
+    assert cli("export-lerobot", tmp_path / "g.h5", "-o", tmp_path / "ds")[0] == 0
+    info = json.loads((tmp_path / "ds/meta/info.json").read_text())
+    assert info["features"]["observation.gripper"]["shape"] == [1]
+    schema = pq.read_table(next((tmp_path / "ds/data").rglob("*.parquet"))).schema
+    assert str(schema.field("observation.gripper").type) == "float"
+    assert str(schema.field("observation.joint_pos").type).startswith("list")
+    assert cli("import-lerobot", tmp_path / "ds", "-o", tmp_path / "back.h5")[0] == 0
+    with h5py.File(tmp_path / "back.h5") as f:
+        assert f["data/demo_0/obs/gripper"].shape[1:] == (1,)
+
+
+def test_export_groups_observations_into_lerobots_standard_inputs(tmp_path, cli):
+    """--state / --env-state concatenate observations, in the given order, into
+    observation.state / observation.environment_state, the inputs a stock LeRobot policy
+    reads; the other observations keep their own features; bad keys get one line."""
+    import pyarrow.parquet as pq
+
+    ex = Path(__file__).resolve().parents[1] / "data" / "example"
+    rc, _, err = cli("retime", ex / "robot.h5", "--factor", 2, "-o", tmp_path / "g.h5")
+    assert rc == 0, err
+    rc, _, err = cli(
+        "export-lerobot", tmp_path / "g.h5", "-o", tmp_path / "ds", "--state", "joint_pos,gripper"
+    )
+    assert rc == 0, err
+    info = json.loads((tmp_path / "ds/meta/info.json").read_text())
+    st = info["features"]["observation.state"]
+    assert st["shape"] == [7] and st["names"][0] == "observation.joint_pos_0"
+    assert st["names"][-1] == "observation.gripper_0"
+    assert "observation.joint_pos" not in info["features"]
+    table = pq.read_table(next((tmp_path / "ds/data").rglob("*.parquet")))
+    first = np.asarray(table.column("observation.state").to_pylist()[0])
+    with h5py.File(tmp_path / "g.h5") as f:
+        g = f["data/demo_0/obs"]
+        want = np.concatenate([g["joint_pos"][0], g["gripper"][0]])
+    np.testing.assert_allclose(first, want, rtol=1e-6)
+    for opts, msg in [
+        (["--state", "joint_pos,claw"], "claw, not a numeric observation; expected some of"),
+        (["--state", "joint_pos", "--env-state", "joint_pos"], "joint_pos more than once"),
+    ]:
+        out = tmp_path / "bad"
+        rc, _, err = cli("export-lerobot", tmp_path / "g.h5", "-o", out, *opts)
+        assert rc == 2 and msg in err and len(err.strip().splitlines()) == 1, err
+        assert not out.exists()
