@@ -43,15 +43,18 @@ want=("$@")
 
 if [[ "${1:-}" == "--exec" ]]; then
   # The execution-time rows on the third training seed: Nominal's seed 2 (trained here
-  # like Table I's seeds 0-1) executed at EgoSpeedUp's phase tempo with each history.
+  # like Table I's seeds 0-1) executed at 1x and at EgoSpeedUp's phase tempo with each
+  # history (pooled with Table I's exec_* evaluations of seeds 0-1 by --report).
   [[ -f "$OUT/tempo.csv" ]] || $EXE tempo $DATA/robot.h5 $DATA/human.csv -o "$OUT/tempo.csv"
-  for h in rec:recorded interp:interpolated sub:substep; do
-    ev="$OUT/eval_seed2/exec_ego_${h%%:*}"
+  for spec in "exec_1x_rec|1|recorded" "exec_ego_rec|TEMPO|recorded" \
+      "exec_ego_interp|TEMPO|interpolated" "exec_ego_sub|TEMPO|substep"; do
+    IFS='|' read -r label v history <<<"$spec"
+    ev="$OUT/eval_seed2/$label"
     [[ -f "$ev/eval.json" && -z "${FORCE_EVAL:-}" ]] && continue
     $EXE eval "$OUT/policies/nominal/seed2" --task block --trials "$TRIALS" --workers 2 \
-      --exec-tempo "$OUT/tempo.csv" --exec-history "${h#*:}" --label "exec_ego_${h%%:*}" \
-      -o "$ev" --force >"$OUT/logs/eval_seed2_exec_ego_${h%%:*}.log" 2>&1
-    echo "$(grep -m1 "| exec_ego_${h%%:*} |" "$ev/table.md")"
+      --exec-tempo "${v//TEMPO/$OUT/tempo.csv}" --exec-history "$history" --label "$label" \
+      -o "$ev" --force >"$OUT/logs/eval_seed2_$label.log" 2>&1
+    echo "$(grep -m1 "| $label |" "$ev/table.md")"
   done
   exit 0
 fi

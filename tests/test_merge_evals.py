@@ -83,6 +83,15 @@ def test_refuses_different_settings_and_methods(tmp_path):
     b = _write(tmp_path / "b", _record([1], action_steps=4))
     with pytest.raises(UsageError, match="action_steps"):
         merge_evaluations([a, b])
+    # the execution tempo read from another copy of the same table changes no trial
+    ex = {"tempo": [2.0, 1.0], "history": "interpolated", "entries": None}
+    e1, e2 = _record([0]), _record([1])
+    e1["provenance"]["config"]["execution"] = {**ex, "source": "runs/a/tempo.csv"}
+    e2["provenance"]["config"]["execution"] = {**ex, "source": "runs/b/tempo.csv"}
+    merge_evaluations([_write(tmp_path / "e1", e1), _write(tmp_path / "e2", e2)])
+    e2["provenance"]["config"]["execution"] = {**ex, "history": "recorded", "source": "x"}
+    with pytest.raises(UsageError, match="execution"):
+        merge_evaluations([_write(tmp_path / "e1b", e1), _write(tmp_path / "e3", e2)])
     c = _write(tmp_path / "c", _record([1], labels=("nominal",)))
     with pytest.raises(UsageError, match="same methods"):
         merge_evaluations([a, c])

@@ -40,6 +40,15 @@ SAME_CONFIG = (
 _TRIAL_FIELDS = {f.name for f in fields(ClosedLoopTrial)}
 
 
+def _setting(config: dict, key: str):
+    """A setting as it changes a trial: the execution tempo's values, history and entries,
+    not the path of the table they were read from."""
+    v = config.get(key)
+    if key == "execution" and isinstance(v, dict):
+        return {k: x for k, x in v.items() if k != "source"}
+    return v
+
+
 def _read(path: Path) -> dict:
     load_evaluation(path)  # the shape check and its messages
     p = path / "eval.json" if path.is_dir() else path
@@ -75,7 +84,7 @@ def merge_evaluations(paths: list[Path]) -> tuple[dict, list[dict]]:
             )
         c = rec["provenance"]["config"]
         for key in SAME_CONFIG:
-            if c.get(key) != conf.get(key):
+            if _setting(c, key) != _setting(conf, key):
                 raise UsageError(
                     f"{path} was evaluated with {key} = {c.get(key)!r} and {first_path} with "
                     f"{conf.get(key)!r}; pooled files must share every setting that changes "
