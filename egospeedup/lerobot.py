@@ -542,9 +542,7 @@ def export_lerobot(
             )
         )
         try:
-            columns: dict[str, list] = {
-                c: [] for c in ["action", *groups, *FRAME_COLUMNS]
-            }
+            columns: dict[str, list] = {c: [] for c in ["action", *groups, *FRAME_COLUMNS]}
             episodes_rows, frames_all, stats_acc = [], 0, {}
             cam_frames: dict[str, list[np.ndarray]] = {k: [] for k in cams}
             with progress_bar(len(index.episodes), "export", "ep", progress) as bar:

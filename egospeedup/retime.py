@@ -32,6 +32,36 @@ DEFAULT_HORIZON = 16
 _PAD_EPS = 1e-9
 
 
+def _is_torch(x) -> bool:
+    return type(x).__module__.startswith("torch")
+
+
+def chunk_indices(start, tempo, horizon: int):
+    """Eq. (2)'s fractional source indices for windows starting at ``start``:
+    ``idx[n, j] = start[n] + (j+1) * v[n] - 1``, ``j = 0..H-1``.
+
+    The one implementation of the index walk of Eq. (2): ``retime`` calls it on an
+    episode's steps (:func:`retime_indices`), training (SpeedAug's draws,
+    :func:`egospeedup.policy.dataset.speed_chunks`) on a batch of rows as torch tensors;
+    the same float64 operations in the same order either way.
+
+    Args:
+        start: (N,) float64 window starts (a NumPy array or a torch tensor).
+        tempo: (N,) float64 tempo of each window, ``v > 0`` (the same kind).
+        horizon: H >= 1.
+
+    Returns:
+        (N, H) float64 indices (not yet clamped), of the inputs' kind.
+    """
+    if _is_torch(start):
+        import torch
+
+        j1 = torch.arange(1, horizon + 1, dtype=torch.float64, device=start.device)
+    else:
+        j1 = np.arange(1, horizon + 1, dtype=np.float64)
+    return start[:, None] + j1[None, :] * tempo[:, None] - 1.0
+
+
 def retime_indices(tempo: ArrayLike, horizon: int) -> NDArray[np.float64]:
     """Fractional source indices of Eq. (2): ``idx[t, j] = t + (j+1) * v[t] - 1``.
 
@@ -43,9 +73,7 @@ def retime_indices(tempo: ArrayLike, horizon: int) -> NDArray[np.float64]:
         (T, H) float64 indices into the episode's actions (not yet clamped).
     """
     v = np.asarray(tempo, dtype=np.float64)
-    t = np.arange(v.shape[0], dtype=np.float64)[:, None]
-    j1 = np.arange(1, horizon + 1, dtype=np.float64)[None, :]
-    return t + j1 * v[:, None] - 1.0
+    return chunk_indices(np.arange(v.shape[0], dtype=np.float64), v, horizon)
 
 
 WINDOWS: tuple[str, ...] = ("start", "integrated")
@@ -149,14 +177,40 @@ def interpolate_actions(
     if not np.issubdtype(a.dtype, np.floating):
         a = a.astype(np.float64)
     last = a.shape[0] - 1
-    s = np.asarray(indices, dtype=np.float64)
-    pad = s > last + _PAD_EPS
-    s = np.clip(s, 0.0, float(last))
-    i0 = np.floor(s).astype(np.int64)
-    frac = (s - i0).astype(a.dtype)[..., None]
-    i1 = np.minimum(i0 + 1, last)
-    values = a[i0] * (1 - frac) + a[i1] * frac
-    return values, pad
+    return interpolate_at(a, np.asarray(indices, dtype=np.float64), last)
+
+
+def interpolate_at(actions, s, last):
+    """``a(s)`` of Eq. (2) by linear interpolation with each index clamped to ``last``:
+    ``(1 - f) a[floor(s)] + f a[floor(s) + 1]``, ``f = s - floor(s)``, and the pad mask
+    ``s > last``. The one interpolation of Eq. (2), for NumPy arrays and torch tensors
+    alike (:func:`interpolate_actions` for one episode; training's SpeedAug draws over
+    concatenated episodes, ``last`` then per row).
+
+    Args:
+        actions: (N, A) floating actions.
+        s: (...,) float64 indices >= 0, of the same kind.
+        last: the last valid index: an int, or an integer array broadcastable to ``s``.
+
+    Returns:
+        ``(values, pad)``: (..., A) in the actions' dtype, and (...,) bool.
+    """
+    if _is_torch(s):
+        import torch
+
+        lastf = last.double() if torch.is_tensor(last) else float(last)
+        pad = s > lastf + _PAD_EPS
+        s = torch.clamp(torch.minimum(s, torch.as_tensor(lastf, dtype=s.dtype)), min=0.0)
+        i0 = s.floor().long()
+        i1 = torch.minimum(i0 + 1, torch.as_tensor(last, device=i0.device))
+        frac = (s - i0).to(actions.dtype)[..., None]
+    else:
+        pad = s > last + _PAD_EPS
+        s = np.clip(s, 0.0, np.asarray(last, dtype=np.float64))
+        i0 = np.floor(s).astype(np.int64)
+        frac = (s - i0).astype(actions.dtype)[..., None]
+        i1 = np.minimum(i0 + 1, last)
+    return actions[i0] * (1 - frac) + actions[i1] * frac, pad
 
 
 def retime_chunks(

@@ -277,7 +277,9 @@ def speed_chunks(actions, step, last, tempo, horizon: int):
     """Eq. (2) on concatenated episodes, in torch: the chunk targets of SpeedAug's draws.
 
     ``chunk[n, j] = a(step[n] + (j+1) v[n] - 1)``, linearly interpolated and clamped to
-    ``last[n]``, the last step of row n's episode: per episode exactly
+    ``last[n]``, the last step of row n's episode: the index walk and interpolation of
+    ``retime`` (:func:`egospeedup.retime.chunk_indices`,
+    :func:`egospeedup.retime.interpolate_at`) on torch tensors, so per episode exactly
     :func:`egospeedup.retime.retime_chunks` (tested).
 
     Args:
@@ -289,14 +291,7 @@ def speed_chunks(actions, step, last, tempo, horizon: int):
     Returns:
         ``(chunks, pad)``: (B, H, A) and (B, H) bool (index past the episode end).
     """
-    import torch
+    from egospeedup.retime import chunk_indices, interpolate_at
 
-    j1 = torch.arange(1, horizon + 1, dtype=torch.float64, device=actions.device)
-    s = step[:, None].double() + j1[None, :] * tempo[:, None].double() - 1.0
-    lastf = last[:, None].double()
-    pad = s > lastf + 1e-9
-    s = torch.minimum(s, lastf)
-    i0 = s.floor().long()
-    i1 = torch.minimum(i0 + 1, last[:, None])
-    f = (s - i0).to(actions.dtype)[..., None]
-    return actions[i0] * (1 - f) + actions[i1] * f, pad
+    s = chunk_indices(step.double(), tempo.double(), horizon)
+    return interpolate_at(actions, s, last[:, None])
