@@ -1298,7 +1298,7 @@ def merge_evals_(
     pooled files), table.md, grasp.md and the figures. Refuses files that differ in a
     setting that changes a trial, in their methods, or that hold one policy twice.
 
-    Example: egospeedup merge-evals runs/diag/block/eval/nominal runs/diag/block/eval_seed2/nominal -o runs/diag/block/eval3/nominal
+    Example: egospeedup merge-evals runs/diag/block/eval/nominal runs/diag/block/eval_seed2/nominal -o out/nominal_seeds012
     """
     from egospeedup.eval.merge import merge_evaluations, write_merged
 

@@ -455,9 +455,10 @@ DEGENERATE_STEPS = 2
 def degenerate_phases(
     boundaries: dict[str, np.ndarray], names: list[str], max_steps: int = DEGENERATE_STEPS
 ) -> list[str]:
-    """One line per phase that is degenerate (``<= max_steps`` steps) in at least half of
-    the episodes: its name, in how many, and the median length, so a segmentation whose
-    onset or threshold misfires is seen before its boundaries feed ``tempo``.
+    """One line per phase that is degenerate (``<= max_steps`` steps) in any episode: its
+    name, in how many, which (the first few), and the median length, so a segmentation
+    whose onset or threshold misfires is seen before its boundaries feed ``tempo`` (an
+    episode with such a phase gets an extreme ratio for it).
 
     Args:
         boundaries: episode -> (P+1,) boundaries, as :func:`segment_file` returns them.
@@ -465,14 +466,18 @@ def degenerate_phases(
     """
     if not boundaries:
         return []
+    eps = list(boundaries)
     lengths = np.stack([np.diff(np.asarray(b)) for b in boundaries.values()])  # (E, P)
     out = []
     for p, name in enumerate(names):
-        short = int((lengths[:, p] <= max_steps).sum())
-        if short * 2 >= len(lengths):
+        short = [e for e, n in zip(eps, lengths[:, p]) if n <= max_steps]
+        if short:
+            few = ", ".join(short[:5]) + (
+                f", ... ({len(short) - 5} more)" if len(short) > 5 else ""
+            )
             out.append(
-                f"phase {name!r} has <= {max_steps} steps in {short} of {len(lengths)} episodes "
-                f"(median {float(np.median(lengths[:, p])):g}); check --onset, --threshold and "
-                "--tolerance"
+                f"phase {name!r} has <= {max_steps} steps in {len(short)} of {len(lengths)} "
+                f"episodes ({few}; median {float(np.median(lengths[:, p])):g}); check --onset, "
+                "--threshold and --tolerance"
             )
     return out

@@ -144,13 +144,18 @@ def test_segment_warns_about_a_degenerate_phase():
 
     b = {f"d{i}": np.array([0, 10, 12 if i < 2 else 20, 30, 40]) for i in range(4)}
     assert degenerate_phases(b, ["a", "g", "m", "r"]) == [
-        "phase 'g' has <= 2 steps in 2 of 4 episodes (median 6); check --onset, --threshold "
-        "and --tolerance"
+        "phase 'g' has <= 2 steps in 2 of 4 episodes (d0, d1; median 6); check --onset, "
+        "--threshold and --tolerance"
     ]
-    b["d3"] = np.array([0, 10, 20, 30, 40])
-    b["d2"] = np.array([0, 10, 20, 30, 40])
-    b["d4"] = np.array([0, 10, 20, 30, 40])
-    assert degenerate_phases(b, ["a", "g", "m", "r"]) == []  # 2 of 5: most episodes are fine
+    for k in ("d1", "d2", "d3"):
+        b[k] = np.array([0, 10, 20, 30, 40])
+    # one episode in four is still named: its ratio for that phase is extreme
+    assert degenerate_phases(b, ["a", "g", "m", "r"]) == [
+        "phase 'g' has <= 2 steps in 1 of 4 episodes (d0; median 10); check --onset, "
+        "--threshold and --tolerance"
+    ]
+    b["d0"] = np.array([0, 10, 20, 30, 40])
+    assert degenerate_phases(b, ["a", "g", "m", "r"]) == []
 
 
 def test_segment_cli_prints_the_warning_on_stderr(cli, tmp_path):

@@ -86,7 +86,8 @@ def test_every_help_example_runs(tmp_path):
         if m:
             examples[c.name or c.callback.__name__] = m.group(1).strip()
     heavy = {"entropy", "collect", "train", "eval", "import-lerobot", "export-lerobot"}
-    order = ["tempo", "retime", "segment", "segment-human", "methods", "report", "compare"]
+    order = ["tempo", "retime", "segment", "segment-human", "methods", "report", "compare",
+             "merge-evals"]  # fmt: skip
     assert set(examples) == heavy | set(order), sorted(examples)
     exe = str(Path(sys.executable).parent / "egospeedup")
     for name in order:
