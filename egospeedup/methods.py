@@ -14,7 +14,7 @@ tables. Nothing here imports numpy, torch or mujoco.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 TEMPO_TABLES: dict[str, tuple[str, ...]] = {
     "tempo": (),
@@ -37,26 +37,113 @@ faster, no training of its own; their own table beside Table I)."""
 
 
 @dataclass(frozen=True)
+class Retime:
+    """How a method's training file is made with ``egospeedup retime`` (typed; the
+    options are rendered from it by :meth:`args`).
+
+    Attributes:
+        factor: one tempo for every step (``--factor``), or None.
+        tempo: the method's tempo table (``--tempo``; :attr:`Method.tempo_table`).
+        labels: DemoSpeedup's precise/casual labels (``--labels``).
+        window: ``integrated`` (``--window``), or None for Eq. (7)'s start tempo.
+        ramp: steps over which the tempo ramps at phase boundaries (``--ramp``), or None.
+        resample: an ordinary file resampled at the tempo (``--resample``).
+    """
+
+    factor: float | None = None
+    tempo: bool = False
+    labels: bool = False
+    window: str | None = None
+    ramp: int | None = None
+    resample: bool = False
+
+    def args(self) -> tuple[str, ...]:
+        """``retime`` options; ``{tempo}`` and ``{labels}`` stand for the paths."""
+        out: tuple[str, ...] = ()
+        if self.factor is not None:
+            out += ("--factor", f"{self.factor:g}")
+        if self.tempo:
+            out += ("--tempo", "{tempo}")
+        if self.labels:
+            out += ("--labels", "{labels}")
+        if self.window is not None:
+            out += ("--window", self.window)
+        if self.ramp is not None:
+            out += ("--ramp", str(self.ramp))
+        if self.resample:
+            out += ("--resample",)
+        return out
+
+
+@dataclass(frozen=True)
+class Train:
+    """A method's own ``egospeedup train`` settings (typed; :meth:`args` renders them).
+
+    Attributes:
+        speed_aug: SpeedAug-prior's tempo range (``--speed-aug LO:HI``), or None.
+        autospeed: AutoSpeed's candidate tempo range (``--autospeed LO:HI``), or None.
+        obs_spacing: ``tempo`` for the tempo-spaced history (``--obs-spacing``), or None.
+        obs_interp: ``linear`` blend of the spaced history (``--obs-interp``), or None.
+        obs_steps: the observation history length (``--obs-steps``), or None (2).
+    """
+
+    speed_aug: tuple[float, float] | None = None
+    autospeed: tuple[float, float] | None = None
+    obs_spacing: str | None = None
+    obs_interp: str | None = None
+    obs_steps: int | None = None
+
+    def args(self) -> tuple[str, ...]:
+        out: tuple[str, ...] = ()
+        for flag, rng in (("--speed-aug", self.speed_aug), ("--autospeed", self.autospeed)):
+            if rng is not None:
+                out += (flag, f"{rng[0]:g}:{rng[1]:g}")
+        if self.obs_spacing is not None:
+            out += ("--obs-spacing", self.obs_spacing)
+        if self.obs_interp is not None:
+            out += ("--obs-interp", self.obs_interp)
+        if self.obs_steps is not None:
+            out += ("--obs-steps", str(self.obs_steps))
+        return out
+
+
+@dataclass(frozen=True)
+class Execute:
+    """An execution-time method's ``eval`` settings: a trained policy executed faster.
+
+    Attributes:
+        tempo: one execution tempo, or None for the method's tempo table per phase.
+        history: ``recorded``, ``interpolated`` or ``substep`` (``--exec-history``).
+    """
+
+    tempo: float | None = None
+    history: str = "recorded"
+
+    def args(self) -> tuple[str, ...]:
+        tempo = "{tempo}" if self.tempo is None else f"{self.tempo:g}"
+        return ("--exec-tempo", tempo, "--exec-history", self.history)
+
+
+@dataclass(frozen=True)
 class Method:
     """One method of the comparison.
 
     Attributes:
         label: folder and row key (``nominal``, ``egospeedup``, ...).
         name: the paper's name (or the variant's, for ``beyond``).
-        table: ``I``, ``II`` or ``beyond`` (:data:`TABLES`).
+        table: ``I``, ``II``, ``beyond`` or ``exec`` (:data:`TABLES`).
         summary: one line on what it does.
         data: the training file: ``robot`` (the plain robot file), ``retimed`` (its own
-            retimed file ``OUT/<task>/<label>.h5``) or another entry's label (that
-            method's retimed file, e.g. a training variant of EgoSpeedUp's data).
-        retime: ``retime`` options making its file (``data == "retimed"``); ``{tempo}``
-            stands for its tempo table's path, ``{labels}`` for DemoSpeedup's labels.
+            retimed file ``OUT/<task>/<label>.h5``, made as :attr:`make` says) or another
+            entry's label (that method's retimed file, e.g. a training variant of
+            EgoSpeedUp's data).
+        make: how its own retimed file is made (``data == "retimed"``), typed.
         tempo_table: the tempo table it reads (a key of :data:`TEMPO_TABLES`), or None.
-        train: extra ``train`` options.
+        fit: its own training settings, typed.
         base: for a ``beyond`` variant, the entry it changes one thing of; for an
             ``exec`` method, the entry whose trained policies it executes.
-        execute: ``eval`` options of an execution-time method (``--exec-tempo``,
-            ``--exec-history``; ``{tempo}`` stands for its tempo table's path); such a
-            method trains nothing: it evaluates ``base``'s policies.
+        run: for an execution-time method, how it executes ``base``'s policies; such a
+            method trains nothing.
     """
 
     label: str
@@ -64,50 +151,64 @@ class Method:
     table: str
     summary: str
     data: str = "retimed"
-    retime: tuple[str, ...] = ()
+    make: Retime = Retime()
     tempo_table: str | None = None
-    train: tuple[str, ...] = ()
+    fit: Train = Train()
     base: str | None = None
-    execute: tuple[str, ...] = ()
+    run: Execute | None = None
+
+    @property
+    def retime(self) -> tuple[str, ...]:
+        """``retime`` options making its file; ``{tempo}`` stands for its tempo table's
+        path, ``{labels}`` for DemoSpeedup's labels."""
+        return self.make.args()
+
+    @property
+    def train(self) -> tuple[str, ...]:
+        """Its extra ``train`` options."""
+        return self.fit.args()
+
+    @property
+    def execute(self) -> tuple[str, ...]:
+        """``eval`` options of an execution-time method (``{tempo}``: its tempo table's
+        path); empty for a method that trains."""
+        return () if self.run is None else self.run.args()
 
     @property
     def trains(self) -> bool:
         """Whether it trains policies of its own (an execution-time method does not)."""
-        return not self.execute
+        return self.run is None
 
     @property
     def exec_tempo(self) -> float | None:
         """The global execution tempo of an execution-time method (None: per phase, or
         not one)."""
-        v = _value_after(self.execute, "--exec-tempo")
-        return None if v is None or v == "{tempo}" else float(v)
+        return None if self.run is None else self.run.tempo
 
     @property
     def exec_history(self) -> str | None:
         """The execution history of an execution-time method (None: not one)."""
-        if not self.execute:
-            return None
-        return _value_after(self.execute, "--exec-history") or "recorded"
+        return None if self.run is None else self.run.history
 
     @property
     def needs_labels(self) -> bool:
         """Whether its data needs DemoSpeedup's precise/casual labels (proxy, entropy)."""
-        return "{labels}" in self.retime
+        return self.make.labels
 
     @property
     def speed_aug(self) -> tuple[float, float] | None:
-        return _range_after(self.train, "--speed-aug")
+        return self.fit.speed_aug
 
     @property
     def autospeed(self) -> tuple[float, float] | None:
-        return _range_after(self.train, "--autospeed")
+        return self.fit.autospeed
 
     @property
     def tempo_source(self) -> str:
         """Where the tempo figure finds its tempo: ``data`` (the ``tempo`` of its training
         file), ``speed_aug`` (the drawn range), ``autospeed`` (the ratio head's
         ``ratio_tempo.h5``) or ``none`` (tempo 1)."""
-        if self.execute:
+        if self.run is not None:
             return "none"
         if self.speed_aug:
             return "speed_aug"
@@ -124,17 +225,6 @@ class Method:
         return self.label if self.data == "retimed" else self.data
 
 
-def _value_after(opts: tuple[str, ...], flag: str) -> str | None:
-    return opts[opts.index(flag) + 1] if flag in opts else None
-
-
-def _range_after(opts: tuple[str, ...], flag: str) -> tuple[float, float] | None:
-    if flag not in opts:
-        return None
-    lo, hi = opts[opts.index(flag) + 1].split(":")
-    return float(lo), float(hi)
-
-
 def _obs(base: Method, label: str) -> Method:
     """``base`` trained with ``--obs-spacing tempo`` on the same data (beyond the paper)."""
     data = "robot" if base.data == "robot" else base.data_label()
@@ -145,40 +235,40 @@ def _obs(base: Method, label: str) -> Method:
         summary=f"{base.name}, its observation history spaced by the tempo in training "
         "(train --obs-spacing tempo)",
         data=data or "robot",
-        train=(*base.train, "--obs-spacing", "tempo"),
+        fit=replace(base.fit, obs_spacing="tempo"),
         base=base.label,
     )
 
 
 _PAPER: tuple[Method, ...] = (
     Method("nominal", "Nominal", "I", "the demonstrations at their recorded speed",
-           retime=("--factor", "1")),
+           make=Retime(factor=1)),
     Method("global2x", "Global 2x", "I", "every step 2x faster (Eq. 2 at v = 2)",
-           retime=("--factor", "2")),
+           make=Retime(factor=2)),
     Method("global4x", "Global 4x", "I", "every step 4x faster (Eq. 2 at v = 4)",
-           retime=("--factor", "4")),
+           make=Retime(factor=4)),
     Method("demospeedup", "DemoSpeedup", "I",
            "2x through precise, 4x through casual steps, labelled by a proxy's action entropy",
-           retime=("--labels", "{labels}")),
+           make=Retime(labels=True)),
     Method("speedaug", "SpeedAug-prior", "I",
            "each sample's chunk at a tempo drawn from U[1, 3], no speed input",
-           data="robot", train=("--speed-aug", "1:3")),
+           data="robot", fit=Train(speed_aug=(1.0, 3.0))),
     Method("autospeed", "AutoSpeed", "I",
            "per-sample tempo from 0.8..2.2 selected in training by the flow error",
-           data="robot", train=("--autospeed", "0.8:2.2")),
+           data="robot", fit=Train(autospeed=(0.8, 2.2))),
     Method("egospeedup", "EgoSpeedUp", "I",
            "phase-wise human tempo (Eqs. 4-7), chunk of Eq. 2",
-           retime=("--tempo", "{tempo}"), tempo_table="tempo"),
+           make=Retime(tempo=True), tempo_table="tempo"),
     Method("ego_global", "EgoSpeedUp w/ Global Tempo", "II",
            "one tempo per episode, its length over the mean human length",
-           retime=("--tempo", "{tempo}"), tempo_table="tempo_global"),
+           make=Retime(tempo=True), tempo_table="tempo_global"),
     Method("ego_m5", "EgoSpeedUp w/ M=5", "II", "5 human references drawn at random",
-           retime=("--tempo", "{tempo}"), tempo_table="tempo_m5"),
+           make=Retime(tempo=True), tempo_table="tempo_m5"),
     Method("ego_m10", "EgoSpeedUp w/ M=10", "II", "10 human references drawn at random",
-           retime=("--tempo", "{tempo}"), tempo_table="tempo_m10"),
+           make=Retime(tempo=True), tempo_table="tempo_m10"),
     Method("ego_median", "EgoSpeedUp w/ Median Aggregation", "II",
            "the median of the pairwise ratios instead of the mean",
-           retime=("--tempo", "{tempo}"), tempo_table="tempo_median"),
+           make=Retime(tempo=True), tempo_table="tempo_median"),
 )  # fmt: skip
 
 _BY_LABEL = {m.label: m for m in _PAPER}
@@ -191,37 +281,37 @@ _BEYOND: tuple[Method, ...] = (
     _obs(_BY_LABEL["speedaug"], "speedaug_obs"),
     Method("ego_integrated", "EgoSpeedUp, integrated window", "beyond",
            "each chunk entry at the tempo of the step it falls in (retime --window integrated)",
-           retime=("--tempo", "{tempo}", "--window", "integrated"), tempo_table="tempo",
+           make=Retime(tempo=True, window="integrated"), tempo_table="tempo",
            base="egospeedup"),
     Method("ego_ramp", "EgoSpeedUp, ramped tempo", "beyond",
            "the tempo ramps over 10 steps around each phase boundary (retime --ramp 10)",
-           retime=("--tempo", "{tempo}", "--ramp", "10"), tempo_table="tempo",
+           make=Retime(tempo=True, ramp=10), tempo_table="tempo",
            base="egospeedup"),
     Method("ego_ramp_obs", "EgoSpeedUp, ramped tempo + tempo-spaced obs.", "beyond",
            "the ramped tempo (retime --ramp 10) with tempo-spaced observations "
            "(train --obs-spacing tempo)",
-           data="ego_ramp", train=("--obs-spacing", "tempo"), base="ego_ramp"),
+           data="ego_ramp", fit=Train(obs_spacing="tempo"), base="ego_ramp"),
     Method("ego_shared", "EgoSpeedUp, shared tempo", "beyond",
            "every episode the mean tempo of each phase (tempo --share phase)",
-           retime=("--tempo", "{tempo}"), tempo_table="tempo_shared", base="egospeedup"),
+           make=Retime(tempo=True), tempo_table="tempo_shared", base="egospeedup"),
     Method("egospeedup_obs_linear", "EgoSpeedUp + tempo-spaced obs., linear", "beyond",
            "the spaced history blended between the two recorded steps around t - k v "
            "instead of rounded to the nearest (train --obs-interp linear)",
-           data="egospeedup", train=("--obs-spacing", "tempo", "--obs-interp", "linear"),
+           data="egospeedup", fit=Train(obs_spacing="tempo", obs_interp="linear"),
            base="egospeedup_obs"),
     Method("ego_shared_obs", "EgoSpeedUp, shared tempo + tempo-spaced obs.", "beyond",
            "the shared tempo (tempo --share phase) with tempo-spaced observations (train "
            "--obs-spacing tempo): the two changes that helped on Block, together",
-           data="ego_shared", train=("--obs-spacing", "tempo"), base="ego_shared"),
+           data="ego_shared", fit=Train(obs_spacing="tempo"), base="ego_shared"),
     Method("ego_single", "EgoSpeedUp, single-frame obs.", "beyond",
            "EgoSpeedUp's data, the policy conditioned on the current observation alone "
            "(train --obs-steps 1): no history whose spacing could mislead it",
-           data="egospeedup", train=("--obs-steps", "1"), base="egospeedup"),
+           data="egospeedup", fit=Train(obs_steps=1), base="egospeedup"),
     Method("ego_resampled", "EgoSpeedUp, resampled file", "beyond",
            "EgoSpeedUp's tempo as a time-resampled file (retime --resample, the path of "
            "export-lerobot): about 1/v the frames, targets the next H resampled actions, "
            "a history spaced by the file itself",
-           retime=("--tempo", "{tempo}", "--resample"), tempo_table="tempo",
+           make=Retime(tempo=True, resample=True), tempo_table="tempo",
            base="egospeedup"),
 )  # fmt: skip
 
@@ -236,7 +326,6 @@ _HISTORY_NAMES = {
 def _exec(v: float | None, history: str) -> Method:
     """Nominal's policies executed at tempo ``v`` (None: EgoSpeedUp's phase tempo table)."""
     tag = "ego" if v is None else f"{v:g}x"
-    tempo = "{tempo}" if v is None else f"{v:g}"
     what = "EgoSpeedUp's phase tempo" if v is None else f"{v:g}x"
     return Method(
         label=f"exec_{tag}_{_HISTORY_TAGS[history]}",
@@ -247,7 +336,7 @@ def _exec(v: float | None, history: str) -> Method:
         data="robot",
         tempo_table="tempo" if v is None else None,
         base="nominal",
-        execute=("--exec-tempo", tempo, "--exec-history", history),
+        run=Execute(tempo=None if v is None else float(v), history=history),
     )
 
 
@@ -277,7 +366,7 @@ GROUPS: dict[str, tuple[str, ...]] = {
     "obs": tuple(
         m.label
         for m in _BEYOND
-        if "--obs-spacing" in m.train and m.base in {p.label for p in _PAPER if p.table == "I"}
+        if m.fit.obs_spacing == "tempo" and m.base in {p.label for p in _PAPER if p.table == "I"}
     ),
     "beyond": tuple(m.label for m in _BEYOND),
     "exec": tuple(m.label for m in _EXEC),

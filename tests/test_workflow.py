@@ -252,3 +252,26 @@ def test_train_resume_checks_the_options_given_not_their_defaults(tmp_path, cli)
     assert rc == 2 and "--resume cannot change --obs-steps" in err and "obs_steps=3" in err
     rc, _, err = cli("train", data, "-o", run, "--resume", "--steps", "6", *common[2:])
     assert rc == 0, err
+
+
+def test_typed_method_fields_render_the_options():
+    """A method is typed fields (Retime, Train, Execute); the command-line options the
+    workflow runs are rendered from them, in a fixed order."""
+    from egospeedup.methods import Execute, Retime, Train
+
+    assert Retime(factor=2).args() == ("--factor", "2")
+    assert Retime(tempo=True, ramp=10).args() == ("--tempo", "{tempo}", "--ramp", "10")
+    assert Retime(tempo=True, resample=True).args() == ("--tempo", "{tempo}", "--resample")
+    assert Retime(labels=True).args() == ("--labels", "{labels}")
+    assert Train(speed_aug=(1.0, 3.0), obs_spacing="tempo").args() == (
+        "--speed-aug", "1:3", "--obs-spacing", "tempo",
+    )  # fmt: skip
+    assert Train(obs_steps=1).args() == ("--obs-steps", "1")
+    assert Execute(tempo=2.0, history="substep").args() == (
+        "--exec-tempo", "2", "--exec-history", "substep",
+    )  # fmt: skip
+    assert Execute().args() == ("--exec-tempo", "{tempo}", "--exec-history", "recorded")
+    m = M.get("speedaug_obs")
+    assert m.train == ("--speed-aug", "1:3", "--obs-spacing", "tempo") and m.speed_aug == (1, 3)
+    e = M.get("exec_ego_interp")
+    assert not e.trains and e.exec_tempo is None and e.exec_history == "interpolated"

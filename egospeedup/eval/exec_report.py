@@ -39,7 +39,7 @@ def twin_of(label: str) -> str | None:
     if m is None or m.trains:
         return None
     for r in registry.in_table("I"):
-        if m.exec_tempo is not None and r.retime == ("--factor", f"{m.exec_tempo:g}"):
+        if m.exec_tempo is not None and r.make == registry.Retime(factor=m.exec_tempo):
             return r.label
         if m.exec_tempo is None and m.tempo_table and r.tempo_table == m.tempo_table:
             return r.label
