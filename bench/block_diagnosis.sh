@@ -61,6 +61,9 @@ fi
 
 if [[ "${1:-}" == "--report" ]]; then
   for h5 in "$OUT"/*.h5; do
+    # a time-resampled file (retime --resample) holds no chunks to replay: skip it
+    ${PY:-.venv/bin/python} -c "import h5py, sys; d = h5py.File(sys.argv[1])['data']; \
+sys.exit(0 if 'action_chunks' in d[next(iter(d))] else 1)" "$h5" || continue
     ks="8"; [[ "$(basename "$h5")" == egospeedup.h5 ]] && ks="4 8 16"
     for k in $ks; do
       rp="$OUT/replay/$(basename "$h5" .h5)_k$k"
