@@ -44,7 +44,7 @@ def expect(retimed: Path, out: Path, state: str = "", env_state: str = "") -> No
         )
     }
     from egospeedup.episodes import open_robot_file, read_actions, read_robot_index
-    from egospeedup.lerobot import _at, feature_name, resample_positions
+    from egospeedup.lerobot import _at, feature_name, resampled_actions
 
     index = read_robot_index(retimed, None, require_boundaries=False)
     arrays: dict[str, np.ndarray] = {}
@@ -54,11 +54,9 @@ def expect(retimed: Path, out: Path, state: str = "", env_state: str = "") -> No
         counts = []
         for e, ep in enumerate(index.episodes):
             g = d[ep.name]
-            v = g["tempo"][()]
-            s = resample_positions(v)
-            a = read_actions(f, retimed, ep.name).astype(np.float64)
-            vs = v[np.minimum(np.floor(s + 1e-9).astype(int), len(v) - 1)]
-            arrays[f"{e}/action"] = _at(a, s + vs - 1.0).astype(np.float32)
+            s, arrays[f"{e}/action"] = resampled_actions(
+                read_actions(f, retimed, ep.name), g["tempo"][()]
+            )
             per_key = {}
             for k in sorted(g["obs"]):
                 x = np.asarray(g["obs"][k][()])

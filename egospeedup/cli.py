@@ -1301,13 +1301,13 @@ def merge_evals_(
     Example: egospeedup merge-evals runs/diag/block/eval/nominal runs/diag/block/eval_seed2/nominal -o out/nominal_seeds012
     """
     from egospeedup.eval.merge import merge_evaluations, write_merged
+    from egospeedup.eval.results import eval_json_path
 
-    inputs = [p / "eval.json" if p.is_dir() else p for p in evaluations]
-    _refuse_existing(force, output / "eval.json", inputs=inputs)
+    _refuse_existing(force, output / "eval.json", inputs=[eval_json_path(p) for p in evaluations])
     record, aggs = merge_evaluations(list(evaluations))
     write_merged(record, aggs, output)
     typer.echo(record["table"])
-    typer.echo(f"wrote {output}/ (eval.json, table.md)")
+    typer.echo(f"wrote {output}/ (eval.json, table.md, grasp.md, success_time.png, failures.png)")
 
 
 @app.command("export-lerobot", cls=_Command)

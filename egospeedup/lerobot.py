@@ -415,6 +415,24 @@ def resample_positions(tempo: np.ndarray) -> np.ndarray:
     return np.asarray(out)
 
 
+def resampled_actions(actions: np.ndarray, tempo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """An exported episode's frames: the source positions ``s_k``
+    (:func:`resample_positions`) and the action of each, ``a(s_k + v(s_k) - 1)``, the
+    first entry of the retimed chunk at ``s_k``.
+
+    Args:
+        actions: (T, A) the episode's actions.
+        tempo: (T,) its per-step tempo.
+
+    Returns:
+        ``(s, actions)``: (K,) float64 positions and (K, A) float32 actions.
+    """
+    v = np.asarray(tempo, dtype=np.float64)
+    s = resample_positions(v)
+    vs = v[np.minimum(np.floor(s + 1e-9).astype(int), len(v) - 1)]
+    return s, _at(np.asarray(actions, dtype=np.float64), s + vs - 1.0).astype(np.float32)
+
+
 def _at(values: np.ndarray, s: np.ndarray) -> np.ndarray:
     """Linear interpolation of (T, ...) values at positions s (clamped to the end)."""
     from egospeedup.retime import interpolate_actions
@@ -549,10 +567,7 @@ def export_lerobot(
                 for e, ep in enumerate(index.episodes):
                     g = d[ep.name]
                     v = g["tempo"][()]
-                    s = resample_positions(v)
-                    a = read_actions(f, retimed, ep.name).astype(np.float64)
-                    vs = v[np.minimum(np.floor(s + 1e-9).astype(int), len(v) - 1)]
-                    act = _at(a, s + vs - 1.0).astype(np.float32)
+                    s, act = resampled_actions(read_actions(f, retimed, ep.name), v)
                     K = len(s)
                     ep_cols = {"action": act}
                     for name, keys in groups.items():

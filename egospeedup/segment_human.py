@@ -326,9 +326,12 @@ GLITCH = 5.0
 glitch (:func:`reject_glitches`)."""
 
 
-def reject_glitches(raw: NDArray[np.floating], width: int) -> NDArray[np.float64]:
+def reject_glitches(
+    raw: NDArray[np.floating], width: int, noise: float | None = None
+) -> NDArray[np.float64]:
     """``raw`` (T,) with its glitches marked lost (NaN): the frames further than
-    :data:`GLITCH` x :func:`track_noise` from the running median over ``width`` frames.
+    :data:`GLITCH` x ``noise`` (default :func:`track_noise`) from the running median over
+    ``width`` frames.
 
     The running median alone removes a single-frame glitch, but beside a lost frame its
     window holds an even number of values, whose mean drags an edge a frame or two early;
@@ -337,11 +340,10 @@ def reject_glitches(raw: NDArray[np.floating], width: int) -> NDArray[np.float64
     x = np.asarray(raw, dtype=np.float64)
     if width <= 1:
         return x.copy()
-    sigma = track_noise(x, width)
-    res = np.abs(x - running_median(x, width))
+    sigma = track_noise(x, width) if noise is None else noise
     if sigma <= 0:
         return x.copy()
-    return np.where(res > GLITCH * sigma, np.nan, x)
+    return np.where(np.abs(x - running_median(x, width)) > GLITCH * sigma, np.nan, x)
 
 
 HYSTERESIS = 0.3
@@ -445,13 +447,13 @@ def segment_tracks(
             f"the pinch is untracked in {lost.mean():.0%} of its {T} frames "
             f"(at most {cfg.max_missing:.0%})"
         )
-    a = fill_gaps(running_median(reject_glitches(raw, cfg.median), cfg.median))
+    noise = track_noise(raw, cfg.median)
+    a = fill_gaps(running_median(reject_glitches(raw, cfg.median, noise), cfg.median))
     smooth = _moving_average(a, cfg.median)  # for the crossings only; the knee reads ``a``
     lo_level, hi_level = np.percentile(smooth, [10, 90])
     if not hi_level > lo_level:
         raise SegmentationError("the pinch never closes (its aperture does not change)")
     span = hi_level - lo_level
-    noise = track_noise(raw, cfg.median)
     if span < CONTRAST * noise:
         raise SegmentationError(
             f"the pinch hardly opens and closes: its open and closed levels differ by "

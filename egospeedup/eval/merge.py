@@ -13,13 +13,12 @@ Pure Python over the records (no simulation, no torch).
 
 from __future__ import annotations
 
-import json
 from dataclasses import fields
 from pathlib import Path
 
 from egospeedup.errors import InputError, UsageError
-from egospeedup.eval.report import eval_table, grasp_markdown
-from egospeedup.eval.results import load_evaluation
+from egospeedup.eval.report import eval_table, write_eval_files
+from egospeedup.eval.results import read_eval_record
 from egospeedup.eval.stats import ClosedLoopTrial, aggregate
 from egospeedup.provenance import file_record, run_record
 
@@ -49,14 +48,9 @@ def _setting(config: dict, key: str):
     return v
 
 
-def _read(path: Path) -> dict:
-    load_evaluation(path)  # the shape check and its messages
-    p = path / "eval.json" if path.is_dir() else path
-    return json.loads(p.read_text(encoding="utf-8"))
-
-
 def merge_evaluations(paths: list[Path]) -> tuple[dict, list[dict]]:
-    """The ``eval.json`` record (and the per-method summaries) of the evaluations at ``paths`` pooled over training seeds.
+    """The ``eval.json`` record, and the per-method summaries, of the evaluations at
+    ``paths`` pooled over training seeds.
 
     Every file must evaluate the same labels, in the same order, with the same settings
     (:data:`SAME_CONFIG`) and different policies (checkpoint hashes); a label's training
@@ -71,7 +65,7 @@ def merge_evaluations(paths: list[Path]) -> tuple[dict, list[dict]]:
     """
     if len(paths) < 2:
         raise UsageError("give at least two eval.json files to pool")
-    records = [(Path(p), _read(Path(p))) for p in paths]
+    records = [read_eval_record(p) for p in paths]
     first_path, first = records[0]
     labels = [r["label"] for r in first["runs"]]
     conf = first["provenance"]["config"]
@@ -131,7 +125,7 @@ def merge_evaluations(paths: list[Path]) -> tuple[dict, list[dict]]:
         len(labels),
         kinds,
     )
-    config = {**conf, "merged_from": [file_record(_eval_file(p)) for p, _ in records]}
+    config = {**conf, "merged_from": [file_record(p) for p, _ in records]}
     record = {
         "provenance": run_record("merge-evals", config, {m: {"runs": runs[m]} for m in labels}),
         "runs": [
@@ -144,26 +138,7 @@ def merge_evaluations(paths: list[Path]) -> tuple[dict, list[dict]]:
     return record, aggs
 
 
-def _eval_file(p: Path) -> Path:
-    return p / "eval.json" if p.is_dir() else p
-
-
 def write_merged(record: dict, aggs: list[dict], out: Path) -> None:
-    """Write a pooled record as ``eval`` writes its own: ``eval.json``, ``table.md``,
-    ``grasp.md`` (tasks with a grasp) and the two figures, each atomically."""
-    from egospeedup.atomic import atomic_output
-    from egospeedup.plots import plot_eval
-    from egospeedup.provenance import to_json
-
-    labels = [r["label"] for r in record["runs"]]
-    task = record["provenance"]["config"]["task"]
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_output(out / "eval.json") as tmp:
-        tmp.write_text(to_json(record) + "\n", encoding="utf-8")
-    with atomic_output(out / "table.md") as tmp:
-        tmp.write_text(eval_table(labels, aggs, task, markdown=True), encoding="utf-8")
-    grasp = grasp_markdown(task, labels, record["trials"], {})
-    if grasp is not None:
-        with atomic_output(out / "grasp.md") as tmp:
-            tmp.write_text(grasp, encoding="utf-8")
-    plot_eval(out, labels, aggs, task)
+    """Write a pooled record as ``eval`` writes its own
+    (:func:`egospeedup.eval.report.write_eval_files`)."""
+    write_eval_files(out, record, aggs)

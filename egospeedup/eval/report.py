@@ -385,6 +385,28 @@ def grasp_table(evals: Sequence[Evaluation], names: Mapping[str, str] | None = N
     return "\n".join(parts) if parts else None
 
 
+def write_eval_files(out: Path, record: dict, aggs: list[dict]) -> None:
+    """The files of one evaluation record, each written atomically: ``eval.json``,
+    ``table.md``, ``grasp.md`` (tasks with a grasp) and the two figures; what ``eval``
+    writes (it adds the videos) and what ``merge-evals`` writes for a pooled record."""
+    from egospeedup.atomic import atomic_output
+    from egospeedup.plots import plot_eval
+    from egospeedup.provenance import to_json
+
+    labels = [r["label"] for r in record["runs"]]
+    task = record["provenance"]["config"]["task"]
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_output(out / "eval.json") as tmp:
+        tmp.write_text(to_json(record) + "\n", encoding="utf-8")
+    with atomic_output(out / "table.md") as tmp:
+        tmp.write_text(eval_table(labels, aggs, task, markdown=True), encoding="utf-8")
+    grasp = grasp_markdown(task, labels, record["trials"], {})
+    if grasp is not None:
+        with atomic_output(out / "grasp.md") as tmp:
+            tmp.write_text(grasp, encoding="utf-8")
+    plot_eval(out, labels, aggs, task)
+
+
 def against_table(
     evals: Sequence[Evaluation],
     reference: str,

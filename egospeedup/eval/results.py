@@ -42,24 +42,30 @@ class Evaluation:
         return [t for t in self.trials if t["run"] == label]
 
 
-def load_evaluation(path: str | Path) -> Evaluation:
-    """Read an ``eval.json`` (or the folder holding one).
+def eval_json_path(path: str | Path) -> Path:
+    """An ``eval.json`` given as itself or as the folder holding it."""
+    path = Path(path)
+    return path / "eval.json" if path.is_dir() else path
+
+
+def read_eval_record(path: str | Path) -> tuple[Path, dict]:
+    """The path and the parsed record of an ``eval.json`` (or its folder), checked for the
+    keys ``eval`` writes (what :func:`load_evaluation` builds on, and what ``merge-evals``
+    pools).
 
     Raises:
-        InputError: no such file, not JSON, or missing the keys eval writes.
+        InputError: no such file, not JSON, missing the keys eval writes, or an open-loop
+            replay report.
     """
-    path = Path(path)
-    if path.is_dir():
-        path = path / "eval.json"
+    path = eval_json_path(path)
     if not path.is_file():
         raise InputError(path, "", "no such file; expected an eval.json from `egospeedup eval`")
     try:
         d = json.loads(path.read_text(encoding="utf-8"))
-        task = d["provenance"]["config"]["task"]
-        labels = [r["label"] for r in d["runs"]]
-        kinds = list(d["runs"][0]["failures"])
-        trials = d["trials"]
-        for t in trials:
+        d["provenance"]["config"]["task"]
+        [r["label"] for r in d["runs"]]
+        d["runs"][0]["failures"]
+        for t in d["trials"]:
             for k in ("run", "config", "member", "seed", "success", "time", "failure"):
                 t[k]
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
@@ -70,6 +76,20 @@ def load_evaluation(path: str | Path) -> Evaluation:
         ) from None
     if d.get("replay"):
         raise InputError(path, "", "is an open-loop replay report; expected a closed-loop eval")
+    return path, d
+
+
+def load_evaluation(path: str | Path) -> Evaluation:
+    """Read an ``eval.json`` (or the folder holding one).
+
+    Raises:
+        InputError: see :func:`read_eval_record`.
+    """
+    path, d = read_eval_record(path)
+    task = d["provenance"]["config"]["task"]
+    labels = [r["label"] for r in d["runs"]]
+    kinds = list(d["runs"][0]["failures"])
+    trials = d["trials"]
     run_dirs = {r["label"]: tuple(r.get("run_dirs", ())) for r in d["runs"]}
     inputs = d["provenance"].get("inputs") or {}
     checkpoints = {
@@ -153,23 +173,21 @@ def by_task(evals: list[Evaluation]) -> dict[str, Evaluation]:
             have.sources + e.sources,
             {**e.run_dirs, **have.run_dirs},
             {**e.checkpoints, **have.checkpoints},
-            {
-                m: {
-                    "trained": (have.machines.get(m) or e.machines[m])["trained"],
-                    "evaluated": tuple(
-                        dict.fromkeys(
-                            (
-                                *(have.machines.get(m) or {}).get("evaluated", ()),
-                                *e.machines[m]["evaluated"],
-                            )
-                        )
-                    ),
-                }
-                if m in e.machines
-                else have.machines[m]
-                for m in {**have.machines, **e.machines}
-            },
+            _pool_machines(have.machines, e.machines),
         )
+    return out
+
+
+def _pool_machines(a: Mapping[str, dict], b: Mapping[str, dict]) -> dict[str, dict]:
+    """Machines of two evaluations merged by :func:`by_task`: a label in both keeps the
+    first's training record (the same policies) and every CPU that evaluated it."""
+    out = dict(a)
+    for m, mach in b.items():
+        if m in out:
+            evaluated = tuple(dict.fromkeys((*out[m]["evaluated"], *mach["evaluated"])))
+            out[m] = {"trained": out[m]["trained"], "evaluated": evaluated}
+        else:
+            out[m] = mach
     return out
 
 

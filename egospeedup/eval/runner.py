@@ -17,12 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from egospeedup.atomic import atomic_output
 from egospeedup.errors import InputError, UsageError
-from egospeedup.eval.report import eval_table, grasp_markdown
+from egospeedup.eval.report import eval_table, write_eval_files
 from egospeedup.eval.rollout import CONFIRM_S, TrialSpec, rollout
 from egospeedup.eval.stats import ClosedLoopTrial, aggregate
-from egospeedup.provenance import run_record, to_json
+from egospeedup.provenance import run_record
 from egospeedup.sim import constants as C
 
 
@@ -135,7 +134,7 @@ def check_run_for_task(
 
     ``env_dims``: observation key -> size, as the task's environment produces them.
     Returns ``{"trained_steps", "steps", "data_sha256", "horizon", "train_flow_steps",
-    "trained_on"}`` for the report (``trained_on``: the CPU or GPU model ``train``
+    "trained_on"}`` for the report (``trained_on``: the host CPU model ``train``
     recorded, None for runs that predate the record).
     """
     from egospeedup.policy.checkpoint import load_checkpoint, read_run_config
@@ -410,7 +409,7 @@ def evaluate_runs(
         "table": eval_table(labels, aggs, config.task),
     }
     if out_dir is not None:
-        _write_report(Path(out_dir), report, labels, aggs, config.task, staging)
+        _write_report(Path(out_dir), report, aggs, staging)
     return report
 
 
@@ -422,20 +421,9 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def _write_report(
-    out: Path, report: dict, labels: list[str], aggs: list[dict], task: str, staging: Path | None
-) -> None:
+def _write_report(out: Path, report: dict, aggs: list[dict], staging: Path | None) -> None:
     from egospeedup.eval.video import install_videos
-    from egospeedup.plots import plot_eval
 
-    with atomic_output(out / "eval.json") as tmp:
-        tmp.write_text(to_json(report) + "\n", encoding="utf-8")
-    with atomic_output(out / "table.md") as tmp:
-        tmp.write_text(eval_table(labels, aggs, task, markdown=True), encoding="utf-8")
-    grasp = grasp_markdown(task, labels, report["trials"], {})
-    if grasp is not None:
-        with atomic_output(out / "grasp.md") as tmp:
-            tmp.write_text(grasp, encoding="utf-8")
-    plot_eval(out, labels, aggs, task)
+    write_eval_files(out, report, aggs)
     if staging is not None:
         install_videos(staging, out / "videos")
