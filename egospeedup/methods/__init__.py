@@ -280,6 +280,11 @@ class Method:
             return "none"
         return "data"
 
+    def tempo_label(self) -> str:
+        """The label whose retimed file holds its per-step tempo (``tempo_source`` ``data``):
+        its own, or for a resampled file, which holds none, its base's."""
+        return self.base if self.make is not None and self.make.resample else self.label
+
     def data_label(self) -> str | None:
         """The label whose retimed file it trains on (None: the plain robot file)."""
         if self.data == "robot":
