@@ -289,3 +289,11 @@ def test_typed_method_fields_render_the_options():
     assert m.train == ("--speed-aug", "1:3", "--obs-spacing", "tempo") and m.speed_aug == (1, 3)
     e = M.get("exec_ego_interp")
     assert not e.trains and e.exec_tempo is None and e.exec_history == "interpolated"
+
+
+def test_a_resampled_method_reads_its_tempo_from_its_base_retimed_file():
+    """A resampled file holds no per-step tempo: the tempo figure reads its base's file."""
+    assert M.REGISTRY["ego_resampled"].tempo_label() == "egospeedup"
+    for label, m in M.REGISTRY.items():
+        if m.make is None or not m.make.resample:
+            assert m.tempo_label() == label
