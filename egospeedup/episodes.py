@@ -60,6 +60,9 @@ class RobotIndex:
     schema_source: Path | None = None
     """The file the phase names came from: the robot file's ``phase_names``, or (for a
     file without them) the ``--robot-phases`` table's header; None without names."""
+    env_name: str | None = None
+    """``/data`` ``env_args``' ``env_name`` (the task the episodes were recorded on), or
+    None where the file does not say."""
 
     @property
     def names(self) -> list[str]:
@@ -179,6 +182,20 @@ def validate_boundaries(
         )
 
 
+def env_name_of(attrs) -> str | None:
+    """The ``env_name`` of a ``/data`` group's ``env_args`` (robomimic's JSON), or None."""
+    import json
+
+    raw = attrs.get("env_args")
+    if raw is None:
+        return None
+    try:
+        name = json.loads(raw.decode() if isinstance(raw, bytes) else str(raw)).get("env_name")
+    except (ValueError, AttributeError):
+        return None
+    return str(name) if name else None
+
+
 def read_robot_index(
     path: str | Path,
     robot_phases: PhaseTable | None = None,
@@ -205,6 +222,7 @@ def read_robot_index(
             decode_names(data.attrs["phase_names"]) if "phase_names" in data.attrs else None
         )
         schema_source = path if phase_names is not None else None
+        env_name = env_name_of(data.attrs)
         names = episode_names(data)
         if not names:
             raise InputError(
@@ -282,6 +300,7 @@ def read_robot_index(
                 f"{episodes[0].action_dim}; all episodes must share A",
             )
     return RobotIndex(
+        env_name=env_name,
         path=path,
         episodes=tuple(episodes),
         fps=fps,

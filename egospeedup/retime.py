@@ -14,12 +14,10 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from egospeedup.atomic import atomic_output, check_output_path, copy_file
-from egospeedup.episodes import RETIME_KEYS, open_robot_file, read_actions, read_robot_index
 from egospeedup.errors import UsageError
 from egospeedup.phases import read_phase_table
 from egospeedup.provenance import file_record, run_record, to_json
@@ -356,6 +354,10 @@ def retime_file(
         )
     if labels_path is not None and not (precise_factor >= 1 and casual_factor >= 1):
         raise UsageError("--precise-factor and --casual-factor must be integers >= 1")
+    import h5py
+
+    from egospeedup.episodes import RETIME_KEYS, open_robot_file, read_actions, read_robot_index
+
     robot_path, out_path = Path(robot_path), Path(out_path)
     check_output_path(out_path, [robot_path, tempo_path, robot_phases_path, labels_path])
 
@@ -521,6 +523,8 @@ def _linked_copy(src: Path, dst: Path) -> None:
     """The structure of ``src`` in ``dst``, with the episodes' observation datasets as
     external links to ``src`` and everything else (actions, states, attributes, masks)
     copied."""
+    import h5py
+
     from egospeedup.episodes import LINKED_GROUPS
 
     target = str(Path(src).resolve())

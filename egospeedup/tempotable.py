@@ -18,16 +18,19 @@ import math
 from dataclasses import asdict, dataclass, field
 from enum import Enum
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from egospeedup import tempo as eq
 from egospeedup.atomic import atomic_output
-from egospeedup.episodes import RobotIndex, check_schema, read_robot_index
 from egospeedup.errors import InputError, UsageError
 from egospeedup.phases import read_phase_table
 from egospeedup.provenance import file_record, run_record, sha256_arrays, to_json
+
+if TYPE_CHECKING:
+    from egospeedup.episodes import RobotIndex
 
 TEMPO_COLUMNS: tuple[str, ...] = (
     "demo",
@@ -135,6 +138,8 @@ def estimate_tempo(
         raise UsageError(
             f"unknown aggregate {config.agg!r}; expected one of {', '.join(eq.AGGREGATES)}"
         )
+    from egospeedup.episodes import check_schema, read_robot_index
+
     robot_phases = read_phase_table(robot_phases_path) if robot_phases_path else None
     index = read_robot_index(robot_path, robot_phases, require_boundaries=True)
     human = read_phase_table(human_path)
@@ -176,7 +181,13 @@ def estimate_tempo(
 
     provenance = run_record(
         "tempo",
-        {**asdict(config), "robot_fps": index.fps, "time_scale": scale, "references": refs},
+        {
+            **asdict(config),
+            "robot_fps": index.fps,
+            "time_scale": scale,
+            "references": refs,
+            "task": index.env_name,
+        },
         {
             "robot": file_record(
                 index.path,

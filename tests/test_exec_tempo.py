@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from egospeedup.errors import InputError, UsageError
-from egospeedup.methods.exec_tempo import (
+from egospeedup.execution import (
     ExecTempo,
+    PhaseSchema,
     PhaseTracker,
     entries_per_plan,
     exec_chunk,
@@ -129,7 +130,7 @@ def test_bad_tables_are_refused(tmp_path):
 
 # ------------------------------------------------------------------------ the phase
 def _tracked_phases(grip: np.ndarray, obs: np.ndarray, key: str) -> np.ndarray:
-    tr = PhaseTracker(key)
+    tr = PhaseTracker(PhaseSchema.four_phase(BLOCK), key)
     out = []
     for t in range(len(grip)):
         tr.observe({key: obs[t]})
@@ -187,7 +188,7 @@ def test_the_policy_executes_the_resampled_chunk():
     np.testing.assert_allclose(first, expected[0], rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(fast.act(obs), expected[1], rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(fast.act(obs), expected[2], rtol=1e-6, atol=1e-6)
-    assert not fast._queue and fast.observe_back() == ()  # the next act re-plans
+    assert not fast.executor.queued and fast.observe_back() == ()  # the next act re-plans
 
 
 def test_tempo_one_is_todays_policy():
@@ -305,6 +306,8 @@ def test_a_faster_execution_finishes_sooner():
         (["--exec-tempo", "fast"], "neither a number"),
         (["--exec-history", "substep"], "apply with --exec-tempo"),
         (["--exec-tempo", "2", "--label", "a", "--label", "b"], "--label given 2"),
+        (["--exec-tempo", "2", "--exec-tempo", "2"], "repeats a tempo"),
+        (["--exec-tempo", "1", "--exec-tempo", "0"], "expected a finite number >= 1"),
     ],
 )
 def test_the_cli_refuses_bad_execution_options(cli, tmp_path, args, message):

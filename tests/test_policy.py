@@ -342,7 +342,7 @@ def test_gripper_hysteresis_keeps_state_between_thresholds(toy_run):
     _, run, _ = toy_run
     pol = Policy(run, gripper=GripperDecoder(index=0, close_above=0.6, open_below=0.4))
     seq = [0.5, 0.7, 0.5, 0.45, 0.3, 0.55, 0.61]
-    out = [pol._decode(np.array([v, 0.0]))[0] for v in seq]
+    out = [pol.executor._decode(np.array([v, 0.0]))[0] for v in seq]
     assert out == [0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 1.0]
 
 

@@ -26,6 +26,7 @@ from typer.core import TyperCommand, TyperGroup
 from egospeedup import __version__
 from egospeedup.atomic import check_output_path
 from egospeedup.errors import EgoSpeedupError
+from egospeedup.execution.history import HISTORIES
 from egospeedup.sim import tasks as sim_tasks
 
 try:  # recent typer ships its own click
@@ -214,12 +215,8 @@ TaskName = Enum("TaskName", {n: n for n in sim_tasks.names()}, type=str)
 """The simulated tasks (:mod:`egospeedup.sim.tasks`), as ``--task`` choices."""
 
 
-class ExecHistory(str, Enum):
-    """``eval --exec-history`` (:data:`egospeedup.methods.exec_tempo.HISTORIES`)."""
-
-    recorded = "recorded"
-    interpolated = "interpolated"
-    substep = "substep"
+ExecHistory = Enum("ExecHistory", {h: h for h in HISTORIES}, type=str)
+"""``eval --exec-history`` (:data:`egospeedup.execution.history.HISTORIES`)."""
 
 
 _STATE = {"interrupt_reported": False}

@@ -321,17 +321,28 @@ def eval_(
         ),
     ] = False,
     exec_tempo: Annotated[
-        str | None,
+        list[str] | None,
         typer.Option(
             metavar="V|TEMPO.csv",
             help="Execute every policy faster, without training: each predicted chunk "
             "resampled by Eq. 2 at tempo V (a number >= 1), or per phase at the mean tempo "
             "of each phase of a tempo table from `egospeedup tempo` (the phase found online "
-            "from the gripper command and object motion, as `segment` finds it).",
+            "from the gripper command and object motion, as `segment` finds it). Repeat it "
+            "to evaluate each tempo as its own row, paired trial for trial, the first the "
+            "reference (e.g. --exec-tempo 1 --exec-tempo 2).",
             show_default=False,
             rich_help_panel="Execution tempo",
         ),
     ] = None,
+    force_table: Annotated[
+        bool,
+        typer.Option(
+            "--force-table",
+            help="Use an --exec-tempo table whose provenance names another task.",
+            metavar="",
+            rich_help_panel="Execution tempo",
+        ),
+    ] = False,
     exec_history: Annotated[
         ExecHistory,
         typer.Option(
@@ -411,6 +422,8 @@ def eval_(
     Example: egospeedup eval runs/nominal runs/egospeedup --task block --trials 20 -o report
 
     Example: egospeedup eval runs/nominal --exec-tempo 2 --exec-history interpolated --label exec_2x
+
+    Example: egospeedup eval runs/nominal --exec-tempo 1 --exec-tempo 2 --exec-tempo tempo.csv
     """
     _refuse_existing(force, output / "eval.json" if output is not None else None)
     if replay is not None:
@@ -418,7 +431,7 @@ def eval_(
             raise UsageError("give either RUN_DIRs or --replay, not both")
         if video:
             raise UsageError("--video renders policy trials; it does not apply to --replay")
-        if exec_tempo is not None or label:
+        if exec_tempo or label or force_table:
             raise UsageError(
                 "--exec-tempo and --label apply to policies; --replay replays a file "
                 "(its speed: retime --factor)"
@@ -456,9 +469,10 @@ def eval_(
         video=video,
         gripper_hysteresis=gripper_hysteresis,
         allow_incomplete=allow_incomplete,
-        exec_tempo=exec_tempo,
+        exec_tempo=tuple(exec_tempo or ()),
         exec_history=exec_history.value,
         exec_entries=exec_entries,
+        force_table=force_table,
         labels=tuple(label or ()),
         accel_limit=accel_limit,
         jerk_limit=jerk_limit,

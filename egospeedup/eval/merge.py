@@ -45,6 +45,8 @@ def _setting(config: dict, key: str):
     v = config.get(key)
     if key == "execution" and isinstance(v, dict):
         return {k: x for k, x in v.items() if k != "source"}
+    if key == "execution" and isinstance(v, list):
+        return [{k: x for k, x in e.items() if k != "source"} for e in v]
     return v
 
 

@@ -12,7 +12,7 @@ has held :data:`CONFIRM_S`, when the arm protective-stops or the simulation leav
 never a success, with what tripped it in ``stop``), or at the task's time limit (a failure
 in the phase it was in, flagged ``timed_out``). Every trial records the phase it ended in
 (``end_phase``, the task's phase name, found online by
-:class:`egospeedup.methods.exec_tempo.PhaseTracker` with the rules of ``segment``), the
+:class:`egospeedup.execution.PhaseTracker` over the task's phase schema), the
 time it ended (``end_time``, s) and when each phase began (``phase_starts``).
 """
 
@@ -23,11 +23,16 @@ from dataclasses import dataclass
 
 from egospeedup.eval.grasp import GraspTimer
 from egospeedup.eval.stats import ClosedLoopTrial
-from egospeedup.methods.exec_tempo import PhaseTracker
+from egospeedup.execution import PhaseSchema, PhaseTracker
 from egospeedup.sim import constants as C
 
 CONFIRM_S = 0.5
 """A success must hold this long (simulated seconds) to count; its time is when it began."""
+
+
+def task_schema(task) -> PhaseSchema:
+    """A task's (class or instance) phases and their start events."""
+    return PhaseSchema(task.phase_names, task.phase_starts)
 
 
 @dataclass(frozen=True)
@@ -60,7 +65,7 @@ def rollout(policy, env, spec: TrialSpec, video=None, observer=None) -> ClosedLo
     obs = env.reset_to(spec.config_dict)
     timer = GraspTimer(env.task.name, env.ctrl_dt)
     timer.start(obs)
-    tracker = PhaseTracker(env.task.motion_key())
+    tracker = PhaseTracker(task_schema(env.task), env.task.motion_key(), C.GRIPPER_CLOSED_THRESHOLD)
     phase_starts = [0.0]
     tracker.observe(obs)
     if video is not None:

@@ -37,9 +37,12 @@ class EvalConfig:
     the gripper command decoded open/closed (:class:`egospeedup.policy.policy.GripperDecoder`).
     ``video``: render the first N trials of each method. ``workers`` changes only speed.
     ``exec_tempo``: execute every method's chunks at a tempo (``--exec-tempo``: a number
-    >= 1 or a tempo table CSV; :mod:`egospeedup.methods.exec_tempo`) with the history
+    >= 1 or a tempo table CSV; :mod:`egospeedup.execution`) with the history
     ``exec_history`` and ``exec_entries`` entries per plan (None: chosen so a plan covers
-    ``action_steps`` of the policy's own steps). ``labels``: the methods' names in the
+    ``action_steps`` of the policy's own steps); several tempi (a tuple) make each
+    method one row per tempo, ``<label> <tempo>``, paired trial for trial, the first tempo
+    the reference. A tempo table made for another task is refused unless
+    ``force_table``. ``labels``: the methods' names in the
     report (default: the run folders' names). ``accel_limit`` (rad/s^2), ``jerk_limit``
     (rad/s^3 or None), ``speed_tolerance`` (rad/s) and ``tcp_stop`` (m/s or None): the
     arm's limits (:class:`egospeedup.sim.servo.ArmLimits`), the same for every method.
@@ -54,9 +57,10 @@ class EvalConfig:
     video: int = 0
     gripper_hysteresis: bool = True
     allow_incomplete: bool = False
-    exec_tempo: str | None = None
+    exec_tempo: str | tuple[str, ...] | None = None
     exec_history: str = "recorded"
     exec_entries: int | None = None
+    force_table: bool = False
     labels: tuple[str, ...] = ()
     accel_limit: float = DEFAULT_ACCEL_LIMIT
     jerk_limit: float | None = None
@@ -67,9 +71,18 @@ class EvalConfig:
         tasks.check(self.task)
         self.limits()  # one clear error for a bad limit, before any work
         object.__setattr__(self, "labels", tuple(str(x) for x in self.labels))
+        tempi = self.exec_tempo
+        if isinstance(tempi, (list, tuple)):
+            tempi = tuple(str(t) for t in tempi)
+            tempi = None if not tempi else tempi[0] if len(tempi) == 1 else tempi
+        object.__setattr__(self, "exec_tempo", tempi)
         if self.exec_tempo is None and (self.exec_history != "recorded" or self.exec_entries):
             raise UsageError("--exec-history and --exec-entries apply with --exec-tempo")
-        self.execution()  # one clear error for a bad --exec-tempo, before any work
+        if isinstance(self.exec_tempo, tuple) and len(set(self.exec_tempo)) < len(self.exec_tempo):
+            raise UsageError(f"--exec-tempo repeats a tempo: {list(self.exec_tempo)}")
+        # parsed once (a tempo table read here, not again in every worker): one clear error
+        # for a bad --exec-tempo, before any work
+        object.__setattr__(self, "_executions", self._parse_executions())
         for name, low in (("trials", 1), ("workers", 1), ("action_steps", 1), ("video", 0)):
             if getattr(self, name) < low:
                 raise UsageError(
@@ -93,15 +106,34 @@ class EvalConfig:
             tcp_stop=self.tcp_stop,
         )
 
-    def execution(self):
-        """The :class:`egospeedup.methods.exec_tempo.ExecTempo` of ``exec_tempo`` (None without)."""
+    def _parse_executions(self) -> tuple:
         if self.exec_tempo is None:
-            return None
-        from egospeedup.methods.exec_tempo import parse_exec_tempo
+            return ()
+        from egospeedup.execution import parse_exec_tempo
 
-        return parse_exec_tempo(
-            self.exec_tempo, tasks.phase_names(self.task), self.exec_history, self.exec_entries
+        specs = self.exec_tempo if isinstance(self.exec_tempo, tuple) else (self.exec_tempo,)
+        return tuple(
+            parse_exec_tempo(
+                spec,
+                tasks.phase_names(self.task),
+                self.exec_history,
+                self.exec_entries,
+                task=self.task,
+                force_table=self.force_table,
+            )
+            for spec in specs
         )
+
+    @property
+    def executions(self) -> tuple:
+        """The :class:`egospeedup.execution.ExecTempo` of every ``exec_tempo``, in order
+        (empty without one)."""
+        return self._executions
+
+    def execution(self):
+        """The one :class:`egospeedup.execution.ExecTempo` every method runs at (None
+        without ``exec_tempo``; several tempi: None, each row has its own)."""
+        return self._executions[0] if len(self._executions) == 1 else None
 
     def record(self, time_limit_s: float) -> dict:
         d = asdict(self)
@@ -112,12 +144,17 @@ class EvalConfig:
         for k in ("accel_limit", "jerk_limit", "speed_tolerance", "tcp_stop"):
             del d[k]
         d["arm"] = self.limits().record()
-        et = self.execution()
-        if et is None:  # a plain evaluation's record stays as it was
+        del d["force_table"]
+        if not self._executions:  # a plain evaluation's record stays as it was
             for k in ("exec_tempo", "exec_history", "exec_entries"):
                 del d[k]
+        elif len(self._executions) == 1:
+            d["execution"] = self._executions[0].record()
         else:
-            d["execution"] = et.record()
+            d["exec_tempo"] = list(self.exec_tempo)
+            d["execution"] = [et.record() for et in self._executions]
+        if self.force_table:
+            d["force_table"] = True
         return {**d, "confirm_s": CONFIRM_S, "time_limit_s": time_limit_s}
 
 
@@ -211,18 +248,26 @@ def check_run_for_task(
 
 # ----------------------------------------------------------------------------- workers
 class _Worker:
-    """One process's simulation and policies, made once (a pool initializer builds it)."""
+    """One process's simulation and policies, made once (a pool initializer builds it).
 
-    def __init__(self, task: str, methods: list[list[str]], config: EvalConfig) -> None:
+    ``methods``: each row's run directories; ``executions``: each row's execution tempo
+    (None: the plain execution), or None for the configuration's one for every row."""
+
+    def __init__(
+        self, task: str, methods: list[list[str]], config: EvalConfig, executions=None
+    ) -> None:
         import torch
 
+        from egospeedup.eval.rollout import task_schema
         from egospeedup.policy.policy import GripperDecoder, Policy
         from egospeedup.sim.env import UR5eEnv
 
         torch.set_num_threads(1)
         self.env = UR5eEnv(task, limits=config.limits())
         grip = GripperDecoder(index=C.GRIPPER_ACTION) if config.gripper_hysteresis else None
-        execution = config.execution()
+        if executions is None:
+            executions = [config.execution()] * len(methods)
+        schema = task_schema(self.env.task)
         self.policies = [
             [
                 Policy(
@@ -232,10 +277,12 @@ class _Worker:
                     gripper=grip,
                     exec_tempo=execution,
                     ctrl_dt=self.env.ctrl_dt,
+                    schema=schema,
+                    object_key=self.env.task.motion_key(),
                 )
                 for r in runs
             ]
-            for runs in methods
+            for runs, execution in zip(methods, executions)
         ]
 
     def run(self, spec: TrialSpec) -> ClosedLoopTrial:
@@ -259,9 +306,9 @@ _worker: _Worker | None = None
 """This process's worker (a pool process holds exactly one)."""
 
 
-def _init_worker(task: str, methods: list[list[str]], config: EvalConfig) -> None:
+def _init_worker(task: str, methods: list[list[str]], config: EvalConfig, executions) -> None:
     global _worker
-    _worker = _Worker(task, methods, config)
+    _worker = _Worker(task, methods, config, executions)
 
 
 def _run_trial(spec: TrialSpec) -> ClosedLoopTrial:
@@ -296,12 +343,14 @@ def plan_trials(
     return specs
 
 
-def _run_all(specs: list[TrialSpec], methods: list[Method], config: EvalConfig, progress: bool):
+def _run_all(
+    specs: list[TrialSpec], methods: list[Method], config: EvalConfig, progress: bool, executions
+):
     import multiprocessing as mp
 
     from egospeedup.display import progress_bar
 
-    args = (config.task, [[str(x) for x in m.runs] for m in methods], config)
+    args = (config.task, [[str(x) for x in m.runs] for m in methods], config, executions)
     results: list[ClosedLoopTrial] = []
     with progress_bar(len(specs), f"eval {config.task}", "trial", progress) as bar:
         if config.workers == 1:
@@ -382,6 +431,14 @@ def evaluate_runs(
             raise UsageError(f"--label repeats a name: {labels}")
     elif len(set(labels)) < len(labels):
         labels = [str(r) for r in run_dirs]
+    executions = None  # one execution for every method (or none)
+    if len(config.executions) > 1:  # one row per method and tempo, the first the reference
+        rows = [(m, lab, et) for m, lab in zip(methods, labels) for et in config.executions]
+        methods = [m for m, _, _ in rows]
+        labels = [f"{lab} {et.label()}" for _, lab, et in rows]
+        executions = [et for _, _, et in rows]
+        if len(set(labels)) < len(labels):
+            labels = [f"{lab} {et.source}" for _, lab, et in rows]
     staging: Path | None = None
     made_out = False
     if config.video:
@@ -393,7 +450,7 @@ def evaluate_runs(
         staging = Path(tempfile.mkdtemp(prefix=".videos.", suffix=".tmp", dir=out_dir))
     specs = plan_trials(methods, labels, config, staging)
     try:
-        results = _run_all(specs, methods, config, progress)
+        results = _run_all(specs, methods, config, progress, executions)
     except BaseException:
         if staging is not None:
             shutil.rmtree(staging, ignore_errors=True)
@@ -417,9 +474,10 @@ def evaluate_runs(
                             "checkpoint_sha256": _sha256(r / "checkpoint.pt"),
                         }
                         for r in m.runs
-                    ]
+                    ],
+                    **({"execution": executions[i].record()} if executions else {}),
                 }
-                for label, m in zip(labels, methods)
+                for i, (label, m) in enumerate(zip(labels, methods))
             },
         ),
         "runs": [

@@ -16,7 +16,8 @@ of :class:`egospeedup.methods.base.Targets` that the training loop calls:
 - :mod:`.speedaug`: SpeedAug-prior's tempo drawn per sample;
 - :mod:`.autospeed`: AutoSpeed's windows, objective and ratio head;
 - :mod:`.demospeedup`: DemoSpeedup's entropy labels (``egospeedup entropy``);
-- :mod:`.exec_tempo`: the execution-time speed-ups (``eval --exec-tempo``).
+- the execution-time speed-ups (``eval --exec-tempo``) are a trained policy run through
+  :mod:`egospeedup.execution`; their entries here say only the tempo and history.
 
 Adding a method that combines existing options is one entry here; adding one with its
 own targets is one module with a :class:`~egospeedup.methods.base.Targets` subclass,

@@ -10,54 +10,27 @@ command. A control loop only calls :meth:`Policy.reset` at the start of a trial 
 
 from __future__ import annotations
 
-from collections import deque
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from egospeedup.errors import UsageError
-from egospeedup.methods.exec_tempo import (
-    ExecTempo,
-    PhaseTracker,
-    entries_per_plan,
-    exec_chunk,
-    interpolated_history,
-    object_key_of,
-)
+from egospeedup.execution import ExecTempo, Executor, GripperDecoder, PhaseSchema
 from egospeedup.policy.checkpoint import build_model, chunk_base, load_checkpoint
 from egospeedup.policy.flow import sample
 from egospeedup.policy.normalizer import MinMax
 
-
-@dataclass(frozen=True)
-class GripperDecoder:
-    """Open/close decoding of a continuous gripper command with hysteresis.
-
-    The command at action index ``index`` becomes ``closed_value`` once it rises above
-    ``close_above`` and ``open_value`` once it falls below ``open_below``; in between the
-    previous state is kept, so a command hovering near the middle cannot make the fingers
-    flip open and shut at every re-plan. The demonstrations command only 0 (open) and 1
-    (closed), so decoding changes no demonstrated action.
-    """
-
-    index: int = -1
-    close_above: float = 0.6
-    open_below: float = 0.4
-    open_value: float = 0.0
-    closed_value: float = 1.0
-
-    def __post_init__(self) -> None:
-        if not self.open_below <= self.close_above:
-            raise UsageError(
-                f"gripper hysteresis needs open_below <= close_above, got {self.open_below} "
-                f"and {self.close_above}"
-            )
+__all__ = ["GripperDecoder", "Policy"]
 
 
 class Policy:
-    """The EMA network of a run with its normalisers, history and action queue.
+    """The EMA network of a run with its normalisers, behind an execution loop.
+
+    The network, its normalisers and the relative joint frame predict a chunk
+    (:meth:`predict`); an :class:`egospeedup.execution.Executor` owns the rest, exactly
+    as it would for any other policy: the observation history, the queue of actions still
+    to execute, the execution tempo and the gripper's decoding.
 
     Args:
         run_dir: a run directory from ``egospeedup train``.
@@ -67,12 +40,15 @@ class Policy:
             (1 <= n <= H; default: 8, or H if shorter).
         gripper: decode the gripper command with hysteresis (None: pass it through).
         seed: seeds the sampling noise (also settable per trial in :meth:`reset`).
-        exec_tempo: execute the chunks faster (:mod:`egospeedup.methods.exec_tempo`): at each
+        exec_tempo: execute the chunks faster (:mod:`egospeedup.execution`): at each
             re-plan the predicted chunk is resampled by Eq. (2) at the tempo of the
             current phase and ``entries_per_plan(v, action_steps, H)`` of its entries are
             executed; the history is rebuilt as ``exec_tempo.history`` says. None (or
-            tempo 1 with the default entries): today's execution, bit for bit.
+            tempo 1 with the default entries): the plain execution, bit for bit.
         ctrl_dt: the control period (s), for the ``substep`` history.
+        schema: the phases and their start events, for a per-phase tempo (default: the
+            paper's four-phase schema under the tempo's phase names, where it has four).
+        object_key: the observation the schema's motion event reads (default: found).
     """
 
     def __init__(
@@ -85,6 +61,8 @@ class Policy:
         seed: int = 0,
         exec_tempo: ExecTempo | None = None,
         ctrl_dt: float = 0.1,
+        schema: PhaseSchema | None = None,
+        object_key: str | None = None,
     ) -> None:
         ck = load_checkpoint(run_dir, device)
         self.run_dir = Path(run_dir)
@@ -107,20 +85,35 @@ class Policy:
         self.action_steps = action_steps
         self.gripper = gripper
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
-        self._history: deque[np.ndarray] = deque(maxlen=self.obs_steps)
-        self._queue: deque[np.ndarray] = deque()
-        self._grip_closed = False
         if exec_tempo is not None and exec_tempo.is_identity:
-            exec_tempo = None  # tempo 1: exactly today's path
+            exec_tempo = None  # tempo 1: exactly the plain path
         if exec_tempo is not None and exec_tempo.history == "substep" and self.obs_steps > 2:
             raise UsageError(
                 f"--exec-history substep rebuilds one observation back; {run_dir} conditions "
                 f"on {self.obs_steps} (use --exec-history interpolated)"
             )
+        if (
+            schema is None
+            and exec_tempo is not None
+            and exec_tempo.per_phase
+            and len(exec_tempo.phase_names) == 4
+        ):
+            schema = PhaseSchema.four_phase(exec_tempo.phase_names)
         self.exec_tempo = exec_tempo
         self.ctrl_dt = float(ctrl_dt)
-        self._tracker: PhaseTracker | None = None
-        self._first_plan = True
+        self.executor = Executor(
+            self._chunk,
+            horizon=self.horizon,
+            obs_steps=self.obs_steps,
+            plan_steps=action_steps,
+            tempo=exec_tempo,
+            schema=schema,
+            object_key=object_key,
+            gripper=gripper,
+            flatten=self.flatten,
+            ctrl_dt=self.ctrl_dt,
+            action_dim=self.action_dim,
+        )
 
     # ---------------------------------------------------------------- properties
     @property
@@ -142,109 +135,38 @@ class Policy:
     # ---------------------------------------------------------------- control loop
     def reset(self, seed: int | None = None) -> None:
         """Forget the history and the queued actions (start of a trial); reseed sampling."""
-        self._history.clear()
-        self._queue.clear()
-        self._grip_closed = False
-        if self._tracker is not None:
-            self._tracker.reset()
-        self._first_plan = True
+        self.executor.reset()
         if seed is not None:
             self.generator.manual_seed(seed)
 
     @property
     def phase(self) -> int | None:
         """The phase the execution tempo is following (per-phase tempo only)."""
-        return None if self._tracker is None else self._tracker.phase
+        return self.executor.phase
 
     def observe_back(self) -> tuple[float, ...]:
         """Seconds before the next observation at which the policy also wants the state
         (the ``substep`` history, before a step after which it re-plans; else empty). The
         control loop passes them to the environment's ``step`` and the observations it
         made there to :meth:`act` as ``past``."""
-        if self.exec_tempo is None or self._queue:
-            return ()
-        return self.exec_tempo.observe_back(self.ctrl_dt)
+        return self.executor.observe_back()
 
     def act(self, obs: dict[str, np.ndarray], past: dict | None = None) -> np.ndarray:
-        """One action (A,) for the current observation dict.
+        """One action (A,) for the current observation dict (:meth:`Executor.step`).
 
         Appends ``obs`` to the history (the first observation of a trial fills it), and
         predicts a new chunk when the queue of actions from the last one is empty, of
         which the first ``action_steps`` are queued (at an execution tempo: the chunk
-        resampled by Eq. 2, :func:`egospeedup.methods.exec_tempo.exec_chunk`). ``past``: the
+        resampled by Eq. 2, :func:`egospeedup.execution.exec_chunk`). ``past``: the
         observations :meth:`observe_back` asked for, by seconds back.
         """
-        vec = self.flatten(obs)
-        if not self._history:
-            self._history.extend([vec] * self.obs_steps)
-        else:
-            self._history.append(vec)
-        if self.exec_tempo is None:
-            if not self._queue:
-                chunk = self.predict(np.stack(self._history))
-                self._queue.extend(chunk[: self.action_steps])
-            return self._decode(self._queue.popleft())
-        return self._act_at_tempo(obs, past)
-
-    def _act_at_tempo(self, obs: dict, past: dict | None) -> np.ndarray:
-        et = self.exec_tempo
-        if et.per_phase:
-            if self._tracker is None:
-                key = object_key_of(list(obs))
-                if key is None:
-                    raise UsageError(
-                        "a per-phase --exec-tempo finds the manipulation onset from object "
-                        "motion; the observations have no *_poses or *_keypoints key "
-                        f"(they have {', '.join(obs)})"
-                    )
-                self._tracker = PhaseTracker(key)
-            self._tracker.observe(obs)
-        if not self._queue:
-            v = et.tempo(self._tracker.phase if self._tracker is not None else 0)
-            hist = self._history_at(v, past)
-            self._first_plan = False
-            chunk = self.predict(hist)
-            n = et.entries or entries_per_plan(v, self.action_steps, self.horizon)
-            self._queue.extend(exec_chunk(chunk, v, n))
-        action = self._decode(self._queue.popleft())
-        if self._tracker is not None:
-            self._tracker.executed(float(action[self.gripper.index if self.gripper else -1]))
-        return action
-
-    def _history_at(self, v: float, past: dict | None) -> np.ndarray:
-        """The (S, D) history for a plan at tempo ``v`` (:data:`exec_tempo.HISTORIES`)."""
-        hist = np.stack(self._history)
-        history = self.exec_tempo.history
-        if history == "recorded" or self.obs_steps == 1 or v == 1.0:
-            return hist
-        if history == "interpolated":
-            return interpolated_history(hist, v, self.obs_steps)
-        back = self.ctrl_dt / v
-        if past is None or back not in past:
-            if self._first_plan:
-                return hist  # the trial's first plan: the history is the first observation
-            raise UsageError(
-                "--exec-history substep needs the environment's observation "
-                f"{back:.4f} s back (the control loop passes Policy.observe_back() to env.step)"
-            )
-        out = hist.copy()
-        out[-2] = self.flatten(past[back])
-        return out
-
-    def _decode(self, action: np.ndarray) -> np.ndarray:
-        g = self.gripper
-        if g is None:
-            return action
-        a = action.copy()
-        v = float(a[g.index])
-        if v > g.close_above:
-            self._grip_closed = True
-        elif v < g.open_below:
-            self._grip_closed = False
-        a[g.index] = g.closed_value if self._grip_closed else g.open_value
-        return a
+        return self.executor.step(obs, past=past)
 
     # ---------------------------------------------------------------- chunks
+    def _chunk(self, history: np.ndarray) -> np.ndarray:
+        """The executor's chunk policy: :meth:`predict` (looked up at every plan)."""
+        return self.predict(history)
+
     def flatten(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """One observation dict -> the (D,) vector the network was trained on."""
         return np.concatenate(

@@ -122,6 +122,9 @@ class Task(ABC):
         name: the task's name (``--task``), its module's name.
         phase_names: its ordered phases, as in the paper (Sec. V-A): the phase schema every
             demonstration, tempo table, plot and report of the task uses.
+        phase_starts: the event that starts each phase (``start`` for the first, then
+            ``close``, ``motion``, ``open`` or ``external``: the rules of ``segment``),
+            which the online phase tracker follows (:class:`egospeedup.execution.PhaseSchema`).
         failure_kinds: every failure :meth:`Monitor.outcome` can report, in table order
             (a trial can also end in one of :data:`ARM_FAILURES`).
         grasp_failure: the failure kind meaning the object never followed the gripper.
@@ -137,6 +140,7 @@ class Task(ABC):
 
     name: ClassVar[str]
     phase_names: ClassVar[tuple[str, ...]]
+    phase_starts: ClassVar[tuple[str, ...]] = ("start", "close", "motion", "open")
     failure_kinds: ClassVar[tuple[str, ...]]
     grasp_failure: ClassVar[str]
     grasp_target_key: ClassVar[str]
