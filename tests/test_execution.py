@@ -335,3 +335,91 @@ def test_the_own_loop_example_runs_and_the_docs_show_its_output():
     assert float(rows["per"][3]) < float(rows["1x"][2])  # faster than 1x
     page = (ROOT / "docs" / "own-loop.md").read_text()
     assert out.strip() in page  # the page shows what the example prints
+
+
+# ------------------------------------------------------------------------ the limit-aware tempo
+def _limits():
+    from egospeedup.execution import JointLimits
+
+    return JointLimits((np.pi,) * 6, (40.0,) * 6, margin=0.9)
+
+
+def _line(step: float, H: int = 16) -> np.ndarray:
+    c = np.zeros((H, 7))
+    c[:, 0] = step * np.arange(1, H + 1)
+    return c
+
+
+def test_a_chunk_the_limits_allow_at_3x_runs_in_a_third_of_its_time():
+    from egospeedup.execution import limit_walk
+
+    # 0.01 rad per entry: 3x is 0.3 rad/s, far below the limits -> Eq. 2 at v = 3
+    s = limit_walk(_line(0.01), _limits(), 8, 0.1, 3.0, current=np.zeros(7), start_tempo=3.0)
+    np.testing.assert_allclose(s, [2.0, 5.0, 8.0], atol=1e-9)  # (j+1) 3 - 1, round(8/3) = 3
+
+
+def test_a_chunk_too_fast_for_the_speed_limit_is_stretched_to_it():
+    from egospeedup.execution import limit_walk
+
+    # 0.2 rad per entry: at most 0.9 pi / 0.2 = 14.1 entries/s, 1.41 per period
+    s = limit_walk(_line(0.2), _limits(), 8, 0.1, 3.0, current=np.zeros(7), start_tempo=3.0)
+    np.testing.assert_allclose(np.diff(s), 0.9 * np.pi * 0.1 / 0.2, rtol=1e-6)
+    speed = np.abs(np.diff(np.r_[0.0, 0.2 * (s + 1)])) / 0.1
+    assert speed.max() <= 0.9 * np.pi + 1e-9
+
+
+def test_a_turn_that_would_break_the_acceleration_limit_is_slowed_at_the_turn():
+    from egospeedup.execution import limit_walk
+
+    c = np.zeros((16, 7))
+    c[:8, 0] = 0.1 * np.arange(1, 9)
+    c[8:, 0] = 0.8 - 0.1 * np.arange(1, 9)  # reverses at entry 7
+    s = limit_walk(c, _limits(), 16, 0.1, 6.0, current=np.zeros(7), start_tempo=1.0)
+    q = np.interp(s, np.arange(-1, 16), np.r_[0.0, c[:, 0]])
+    acc = np.abs(np.diff(np.diff(np.r_[0.0, 0.0, q]))) / 0.1**2
+    # the uniform 6x would reverse 0.6 rad per period: 120 rad/s^2 at the turn
+    assert acc.max() <= 0.9 * 40.0 + 1e-6  # within the limit and its margin
+    assert (np.diff(s) >= 1.0 - 1e-9).all()  # never below the policy's own pace
+
+
+def test_plans_that_disagree_lower_the_tempo():
+    from egospeedup.execution import plan_disagreement
+
+    prev = _line(0.01)
+    assert plan_disagreement(prev, 3.0, _line(0.01)[4:].repeat(1, 0), (0,)) == pytest.approx(0.0)
+    off = _line(0.01)[4:] + np.r_[0.05, np.zeros(6)]
+    assert plan_disagreement(prev, 3.0, off, (0,)) == pytest.approx(0.05)
+    # in the executor: a policy whose plans jump gets a lower tempo than a steady one
+    from egospeedup.execution import ExecTempo, Executor
+
+    calls = []
+
+    def jumpy(h):
+        calls.append(1)
+        c = np.zeros((16, 7))
+        c[:, 0] = h[-1, 0] + 0.01 * np.arange(1, 17) + (0.2 if len(calls) % 2 else -0.2)
+        return c
+
+    et = ExecTempo((4.0,), limits=_limits(), unsure=0.05)
+    ex = Executor(jumpy, horizon=16, tempo=et)
+    for _ in range(12):
+        ex.step(np.zeros(7))
+    assert ex.last_disagreement > 0.3 and ex.last_tempo < 1.1
+
+
+def test_limit_tempo_refusals():
+    from egospeedup.execution import JointLimits, limit_walk
+
+    names = ("a", "b")
+    with pytest.raises(UsageError, match="joint limits"):
+        parse_exec_tempo("limit", names)
+    with pytest.raises(UsageError, match=r"\(0, 1\]"):
+        JointLimits((1.0,), (1.0,), margin=1.5)
+    with pytest.raises(UsageError, match="> 0"):
+        JointLimits((1.0, -1.0), (1.0,))
+    with pytest.raises(UsageError, match=">= 1"):
+        parse_exec_tempo("limit@0.5", names, limits=_limits())
+    with pytest.raises(UsageError, match="cap"):
+        limit_walk(_line(0.01), _limits(), 8, 0.1, 0.5)
+    et = parse_exec_tempo("limit@3~0.02", names, limits=_limits())
+    assert et.tempi == (3.0,) and et.unsure == 0.02 and et.limits is not None

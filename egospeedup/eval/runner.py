@@ -109,8 +109,10 @@ class EvalConfig:
     def _parse_executions(self) -> tuple:
         if self.exec_tempo is None:
             return ()
-        from egospeedup.execution import parse_exec_tempo
+        from egospeedup.execution import JointLimits, parse_exec_tempo
 
+        arm = self.limits()
+        joints = JointLimits(arm.speed, arm.accel, arm.margin, tuple(range(len(C.ARM_JOINTS))))
         specs = self.exec_tempo if isinstance(self.exec_tempo, tuple) else (self.exec_tempo,)
         return tuple(
             parse_exec_tempo(
@@ -120,6 +122,7 @@ class EvalConfig:
                 self.exec_entries,
                 task=self.task,
                 force_table=self.force_table,
+                limits=joints,
             )
             for spec in specs
         )

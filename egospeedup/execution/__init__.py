@@ -10,6 +10,8 @@ torch nor MuJoCo.
 - :mod:`~egospeedup.execution.chunk`: Eq. (2) on a chunk, entries per plan;
 - :mod:`~egospeedup.execution.rotations`: rotation components on SO(3);
 - :mod:`~egospeedup.execution.history`: the observation history at a tempo;
+- :mod:`~egospeedup.execution.limits`: the limit-aware tempo (each chunk as fast as the
+  arm's joint limits allow);
 - :mod:`~egospeedup.execution.phases`: the phase schema and its online tracker;
 - :mod:`~egospeedup.execution.gripper`: the gripper command's decoding;
 - :mod:`~egospeedup.execution.executor`: :class:`Executor`, the one object a control
@@ -22,6 +24,7 @@ from egospeedup.execution.chunk import entries_per_plan, exec_chunk, exec_indice
 from egospeedup.execution.executor import ChunkFn, Executor, as_exec_tempo
 from egospeedup.execution.gripper import GripperDecoder
 from egospeedup.execution.history import HISTORIES, interpolated_history
+from egospeedup.execution.limits import JointLimits, limit_walk, plan_disagreement
 from egospeedup.execution.phases import EVENTS, FOUR_PHASE_EVENTS, PhaseSchema, PhaseTracker
 from egospeedup.execution.rotations import RotationSlice, slerp
 from egospeedup.execution.tempo import ExecTempo, parse_exec_tempo, read_phase_tempi, table_task
@@ -34,6 +37,7 @@ __all__ = [
     "ExecTempo",
     "Executor",
     "GripperDecoder",
+    "JointLimits",
     "PhaseSchema",
     "PhaseTracker",
     "RotationSlice",
@@ -42,7 +46,9 @@ __all__ = [
     "exec_chunk",
     "exec_indices",
     "interpolated_history",
+    "limit_walk",
     "parse_exec_tempo",
+    "plan_disagreement",
     "read_phase_tempi",
     "slerp",
     "table_task",

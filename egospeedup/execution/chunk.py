@@ -81,8 +81,17 @@ def exec_chunk(
     Returns:
         (n, A) actions, in the chunk's dtype.
     """
+    return chunk_at(chunk, exec_indices(tempo, entries), rotations)
+
+
+def chunk_at(
+    chunk: ArrayLike, indices: ArrayLike, rotations: Sequence[RotationSlice] = ()
+) -> NDArray[np.floating]:
+    """A chunk at fractional indices: linear between entries, clamped to the last, the
+    components of each of ``rotations`` by spherical interpolation (exact where an index
+    is whole). (H, A) and (n,) -> (n, A) in the chunk's dtype."""
     c = np.asarray(chunk)
-    s = exec_indices(tempo, entries)
+    s = np.asarray(indices, dtype=np.float64)
     values, _ = interpolate_actions(c, s)
     if rotations:
         last = c.shape[0] - 1

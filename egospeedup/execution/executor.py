@@ -24,9 +24,10 @@ import numpy as np
 
 from egospeedup.errors import UsageError
 from egospeedup.events import GRIP_THRESHOLD, object_keys
-from egospeedup.execution.chunk import entries_per_plan, exec_chunk
+from egospeedup.execution.chunk import chunk_at, entries_per_plan, exec_chunk
 from egospeedup.execution.gripper import GripperDecoder
 from egospeedup.execution.history import HISTORIES, interpolated_history
+from egospeedup.execution.limits import limit_walk, plan_disagreement
 from egospeedup.execution.phases import PhaseSchema, PhaseTracker
 from egospeedup.execution.rotations import RotationSlice
 from egospeedup.execution.tempo import ExecTempo, TempoFn
@@ -170,6 +171,11 @@ class Executor:
         self._tracker: PhaseTracker | None = None
         self._first_plan = True
         self.last_tempo: float | None = None
+        self._advances: deque[float] = deque()  # per queued entry: its advance (limit walk)
+        self._advance = 1.0  # the last executed period's advance, in the policy's steps
+        self._sent: deque[np.ndarray] = deque(maxlen=2)  # the last two actions sent
+        self._last_plan: tuple[np.ndarray, float] | None = None  # chunk, last index sent
+        self.last_disagreement: float | None = None
 
     # ---------------------------------------------------------------- the loop
     def reset(self) -> None:
@@ -181,6 +187,11 @@ class Executor:
             self._tracker.reset()
         self._first_plan = True
         self.last_tempo = None
+        self._advances.clear()
+        self._advance = 1.0
+        self._sent.clear()
+        self._last_plan = None
+        self.last_disagreement = None
 
     @property
     def phase(self) -> int | None:
@@ -237,15 +248,50 @@ class Executor:
             p = tracker.phase if tracker is not None else None
             v = et.tempo(p if p is not None else (0 if et.per_phase else None))
             self.last_tempo = v
-            hist = self._history_at(v, past)
-            self._first_plan = False
-            chunk = self._predict(hist)
-            n = et.entries or entries_per_plan(v, self.plan_steps, self.horizon)
-            self._queue.extend(exec_chunk(chunk, v, n, self.rotations))
+            if et.limits is None:
+                hist = self._history_at(v, past)
+                self._first_plan = False
+                chunk = self._predict(hist)
+                n = et.entries or entries_per_plan(v, self.plan_steps, self.horizon)
+                self._queue.extend(exec_chunk(chunk, v, n, self.rotations))
+            else:
+                self._plan_within_limits(v, past)
         action = self._decode(self._queue.popleft())
+        if self._advances:
+            self._advance = self._advances.popleft()
+        self._sent.append(action)
         if tracker is not None:
             tracker.executed(float(action[self.gripper_index]))
         return action
+
+    def _plan_within_limits(self, cap: float, past) -> None:
+        """A plan of the limit-aware tempo: the history at the spacing the last period
+        had, the chunk walked as fast as the limits allow up to ``cap``
+        (:func:`egospeedup.execution.limits.limit_walk`)."""
+        et = self.exec_tempo
+        hist = self._history_at(max(self._advance, 1.0), past)
+        self._first_plan = False
+        chunk = self._predict(hist)
+        if et.unsure is not None and self._last_plan is not None:
+            d = plan_disagreement(*self._last_plan, chunk, et.limits.joints)
+            self.last_disagreement = d
+            cap = 1.0 + (cap - 1.0) * float(np.exp(-d / et.unsure))
+            self.last_tempo = cap
+        current = self._sent[-1] if self._sent else None
+        last = self._sent[-1] - self._sent[-2] if len(self._sent) == 2 else None
+        s = limit_walk(
+            chunk,
+            self.exec_tempo.limits,
+            self.plan_steps,
+            self.ctrl_dt,
+            cap,
+            current=current,
+            last_step=last,
+            start_tempo=self._advance,
+        )
+        self._queue.extend(chunk_at(chunk, s, self.rotations))
+        self._advances.extend(np.diff(np.concatenate([[-1.0], s])))
+        self._last_plan = (chunk, float(s[-1]))
 
     def _phase_tracker(self, obs, phase) -> PhaseTracker | None:
         """The tracker, made at the first step that needs one."""

@@ -16,7 +16,12 @@ from pathlib import Path
 from egospeedup.errors import InputError, UsageError
 from egospeedup.execution.chunk import check_tempo
 from egospeedup.execution.history import HISTORIES
+from egospeedup.execution.limits import JointLimits
 from egospeedup.tempotable import load_sidecar, tempo_rows
+
+DEFAULT_LIMIT_CAP = 6.0
+"""The largest tempo a limit-aware tempo plans at without a cap of its own: the fastest
+uniform tempo the execution table measures."""
 
 TempoFn = Callable[[int | None], float]
 """A tempo computed by the caller: called at every re-plan with the current phase's index
@@ -36,6 +41,13 @@ class ExecTempo:
         history: one of :data:`egospeedup.execution.history.HISTORIES`.
         entries: executed entries per plan (None: :func:`~egospeedup.execution.chunk.entries_per_plan`).
         fn: the tempo as a callable of the phase (:data:`TempoFn`), instead of ``tempi``.
+        limits: plan each chunk as fast as these joint limits allow
+            (:func:`egospeedup.execution.limits.limit_walk`); ``tempi`` are then the caps
+            (one, or one per phase), and the tempo varies along the chunk.
+        unsure: with ``limits``, lower the cap where consecutive plans disagree: the
+            cap ``c`` becomes ``1 + (c - 1) exp(-d / unsure)``, ``d`` the largest joint
+            difference (rad) between the new chunk and the previous one over the steps
+            both predict (:func:`egospeedup.execution.limits.plan_disagreement`).
     """
 
     tempi: tuple[float, ...] = ()
@@ -44,6 +56,8 @@ class ExecTempo:
     history: str = "recorded"
     entries: int | None = None
     fn: TempoFn | None = None
+    limits: JointLimits | None = None
+    unsure: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "tempi", tuple(float(v) for v in self.tempi))
@@ -69,6 +83,17 @@ class ExecTempo:
             raise UsageError(
                 f"{len(self.tempi)} phase tempi for {len(self.phase_names)} phase names"
             )
+        if self.limits is not None and self.fn is not None:
+            raise UsageError("a limit-aware tempo takes its caps as numbers, not a callable")
+        if self.unsure is not None and (
+            self.limits is None or not (math.isfinite(self.unsure) and self.unsure > 0)
+        ):
+            raise UsageError(
+                f"the disagreement scale {self.unsure!r} needs a limit-aware tempo and a "
+                "finite number > 0 (rad)"
+            )
+        if self.limits is not None and self.entries is not None:
+            raise UsageError("a limit-aware tempo chooses its entries; drop --exec-entries")
         if self.fn is not None and self.history == "substep":
             raise UsageError(
                 "the substep history needs the tempi before the trial; a callable tempo "
@@ -104,10 +129,18 @@ class ExecTempo:
         v`` for each tempo it may plan at (empty for the other histories)."""
         if self.history != "substep":
             return ()
+        if self.limits is not None:
+            raise UsageError(
+                "the substep history needs the tempi before the trial; a limit-aware tempo "
+                "varies along the chunk (use the interpolated history)"
+            )
         return tuple(dict.fromkeys(ctrl_dt / v for v in self.tempi))
 
     def label(self) -> str:
-        """A short name: ``2x``, ``tempo.csv`` (a table's file name), ``callable``."""
+        """A short name: ``2x``, ``tempo.csv`` (a table's file name), ``callable``,
+        ``limit@6``."""
+        if self.limits is not None:
+            return self.source or "limit"
         if self.fn is not None:
             return getattr(self.fn, "__name__", "callable")
         if not self.per_phase:
@@ -123,6 +156,8 @@ class ExecTempo:
             or (f"callable {getattr(self.fn, '__qualname__', repr(self.fn))}" if self.fn else ""),
             "history": self.history,
             "entries": self.entries,
+            **({"limits": self.limits.record()} if self.limits is not None else {}),
+            **({"unsure": self.unsure} if self.unsure is not None else {}),
         }
 
 
@@ -133,8 +168,17 @@ def parse_exec_tempo(
     entries: int | None = None,
     task: str | None = None,
     force_table: bool = False,
+    limits: JointLimits | None = None,
 ) -> ExecTempo:
-    """``--exec-tempo``: a number >= 1, or a tempo table CSV of the schema's phases.
+    """``--exec-tempo``: a number >= 1, a tempo table CSV of the schema's phases, or a
+    limit-aware tempo.
+
+    ``limit`` plans every chunk as fast as ``limits`` allow, up to
+    :data:`DEFAULT_LIMIT_CAP`; ``limit@4`` caps it at 4; ``limit@TEMPO.csv`` caps each
+    phase at the table's tempo; ``limit@TEMPO.csv:grasp,release`` caps only the named
+    phases at the table's tempo and the others at :data:`DEFAULT_LIMIT_CAP`; a suffix
+    ``~D`` (``limit~0.05``) lowers the cap where consecutive plans disagree, with scale
+    ``D`` rad (:attr:`ExecTempo.unsure`).
 
     A table (``demo,phase,tempo,...`` as ``egospeedup tempo`` writes it) gives each phase
     the mean of its rows' tempi over the table's episodes (:func:`read_phase_tempi`); its
@@ -148,6 +192,8 @@ def parse_exec_tempo(
             another task.
     """
     text = str(spec).strip()
+    if text.startswith("limit"):
+        return _parse_limit(text, phase_names, history, task, force_table, limits)
     try:
         v = float(text)
     except ValueError:
@@ -177,6 +223,54 @@ def parse_exec_tempo(
     return ExecTempo(
         read_phase_tempi(path, phase_names), tuple(phase_names), str(path), history, entries
     )
+
+
+def _parse_limit(text, phase_names, history, task, force_table, limits) -> ExecTempo:
+    if limits is None:
+        raise UsageError(f"--exec-tempo {text}: a limit-aware tempo needs the arm's joint limits")
+    body, _, unsure_text = text.partition("~")
+    unsure = None
+    if unsure_text:
+        try:
+            unsure = float(unsure_text)
+        except ValueError:
+            unsure = float("nan")
+        if not (math.isfinite(unsure) and unsure > 0):
+            raise UsageError(
+                f"--exec-tempo {text}: the disagreement scale after ~ must be a number > 0 (rad)"
+            )
+    et = _parse_limit_caps(body, text, phase_names, history, task, force_table, limits)
+    return ExecTempo(et.tempi, et.phase_names, text, history, None, None, limits, unsure)
+
+
+def _parse_limit_caps(body, text, phase_names, history, task, force_table, limits) -> ExecTempo:
+    cap_spec = body.partition("@")[2]
+    if body not in ("limit",) and not body.startswith("limit@"):
+        raise UsageError(f"--exec-tempo {text}: expected limit[@N|@TEMPO.csv[:phases]][~D]")
+    if not cap_spec:
+        return ExecTempo((DEFAULT_LIMIT_CAP,), None, text, history, None, None, limits)
+    try:
+        cap = float(cap_spec)
+    except ValueError:
+        cap = None
+    if cap is not None:
+        if not (math.isfinite(cap) and cap >= 1.0):
+            raise UsageError(f"--exec-tempo {text}: the cap must be a finite number >= 1")
+        return ExecTempo((cap,), None, text, history, None, None, limits)
+    table, _, only = cap_spec.partition(":")
+    table_tempo = parse_exec_tempo(table, phase_names, history, None, task, force_table)
+    if table_tempo.phase_names is None:
+        raise UsageError(f"--exec-tempo {text}: expected limit@N or limit@TEMPO.csv[:phases]")
+    names = tuple(phase_names)
+    capped = tuple(p.strip() for p in only.split(",") if p.strip()) if only else names
+    unknown = [p for p in capped if p not in names]
+    if unknown:
+        raise UsageError(
+            f"--exec-tempo {text}: phase(s) {', '.join(unknown)} are not the task's; "
+            f"expected some of {', '.join(names)}"
+        )
+    caps = tuple(v if n in capped else DEFAULT_LIMIT_CAP for n, v in zip(names, table_tempo.tempi))
+    return ExecTempo(caps, names, text, history, None, None, limits)
 
 
 def table_task(path: str | Path) -> str | None:
