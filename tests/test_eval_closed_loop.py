@@ -202,12 +202,11 @@ def test_eval_config_validated_once():
 
 
 def test_trial_plan_pairs_methods():
-    from pathlib import Path
 
-    from egospeedup.eval.runner import Method, plan_trials
+    from egospeedup.eval.runner import PolicyRow, plan_trials
 
-    methods = [Method("a", (Path("a"),)), Method("b", (Path("b0"), Path("b1")))]
-    specs = plan_trials(methods, ["a", "b"], EvalConfig("block", trials=2, seeds=(0, 3)), None)
+    rows = [PolicyRow("a", (None,), {}), PolicyRow("b", (None, None), {})]
+    specs = plan_trials(rows, EvalConfig("block", trials=2, seeds=(0, 3)), None)
     a = [(s.config, s.member, s.seed) for s in specs if s.run == 0]
     b = [(s.config, s.member, s.seed) for s in specs if s.run == 1]
     assert a == [(0, 0, 0), (0, 0, 3), (1, 0, 0), (1, 0, 3)]
@@ -219,11 +218,11 @@ def test_trial_plan_pairs_methods():
 
 def test_rollout_observer_sees_every_step_and_changes_nothing(tiny_run):
     from egospeedup.eval.rollout import TrialSpec, rollout
-    from egospeedup.eval.runner import _Worker
+    from egospeedup.eval.runner import ToolPolicy, _Worker
     from egospeedup.sim.tasks import eval_configs
 
     cfg = EvalConfig("block", trials=1)
-    worker = _Worker("block", [[str(tiny_run / "run")]], cfg)
+    worker = _Worker("block", [(ToolPolicy(str(tiny_run / "run"), cfg),)], cfg)
     spec = TrialSpec(0, 0, 0, eval_configs("block", 1)[0], 0)
     seen = []
     traced = rollout(

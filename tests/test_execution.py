@@ -423,3 +423,40 @@ def test_limit_tempo_refusals():
         limit_walk(_line(0.01), _limits(), 8, 0.1, 0.5)
     et = parse_exec_tempo("limit@3~0.02", names, limits=_limits())
     assert et.tempi == (3.0,) and et.unsure == 0.02 and et.limits is not None
+
+
+class _ExecutorOfTheNetwork:
+    """A policy of one's own for evaluate_policies: the shipped network's predict behind a
+    plain Executor (not the tool's Policy)."""
+
+    def __init__(self, run: Path) -> None:
+        self.run = run
+
+    def __call__(self, env):
+        from egospeedup.policy.policy import Policy
+
+        net = Policy(self.run)
+
+        def reseed(seed):
+            if seed is not None:
+                net.generator.manual_seed(seed)
+
+        return Executor(
+            net.predict,
+            horizon=net.horizon,
+            obs_steps=net.obs_steps,
+            plan_steps=8,
+            gripper=GripperDecoder(index=6),
+            flatten=net.flatten,
+            ctrl_dt=env.ctrl_dt,
+            on_reset=reseed,
+        )
+
+
+def test_any_policy_behind_an_executor_is_evaluated_on_the_same_trials():
+    from egospeedup.eval.runner import EvalConfig, PolicyRow, evaluate_policies
+
+    members = tuple(_ExecutorOfTheNetwork(SHIPPED / f"seed{s}") for s in (0, 1))
+    r = evaluate_policies([PolicyRow("own", members, {})], EvalConfig("block", trials=1))
+    got = [{k: t[k] for k in TRIAL_FIELDS} for t in r["trials"]]
+    assert got == _tracked("nominal", {0})

@@ -250,43 +250,55 @@ def check_run_for_task(
 
 
 # ----------------------------------------------------------------------------- workers
-class _Worker:
-    """One process's simulation and policies, made once (a pool initializer builds it).
+@dataclass(frozen=True)
+class ToolPolicy:
+    """A factory of the tool's own :class:`~egospeedup.policy.policy.Policy` for one run
+    directory, as every evaluation row's member is made in a worker (picklable)."""
 
-    ``methods``: each row's run directories; ``executions``: each row's execution tempo
-    (None: the plain execution), or None for the configuration's one for every row."""
+    run_dir: str
+    config: EvalConfig
+    execution: object = None  # an ExecTempo, or None: the plain execution
 
-    def __init__(
-        self, task: str, methods: list[list[str]], config: EvalConfig, executions=None
-    ) -> None:
-        import torch
-
+    def __call__(self, env):
         from egospeedup.eval.rollout import task_schema
         from egospeedup.policy.policy import GripperDecoder, Policy
+
+        grip = GripperDecoder(index=C.GRIPPER_ACTION) if self.config.gripper_hysteresis else None
+        return Policy(
+            self.run_dir,
+            flow_steps=self.config.flow_steps,
+            action_steps=self.config.action_steps,
+            gripper=grip,
+            exec_tempo=self.execution,
+            ctrl_dt=env.ctrl_dt,
+            schema=task_schema(env.task),
+            object_key=env.task.motion_key(),
+        )
+
+
+@dataclass(frozen=True)
+class PolicyRow:
+    """One row of an evaluation: its label, one policy factory per member (training
+    seed: called in each worker with the environment, it returns an object with
+    ``reset(seed)``, ``act(obs, past)`` and ``observe_back()``, as :func:`rollout`
+    drives it), and what the record states about its inputs."""
+
+    label: str
+    members: tuple
+    inputs: dict
+
+
+class _Worker:
+    """One process's simulation and policies, made once (a pool initializer builds it)."""
+
+    def __init__(self, task: str, members: list[tuple], config: EvalConfig) -> None:
+        import torch
+
         from egospeedup.sim.env import UR5eEnv
 
         torch.set_num_threads(1)
         self.env = UR5eEnv(task, limits=config.limits())
-        grip = GripperDecoder(index=C.GRIPPER_ACTION) if config.gripper_hysteresis else None
-        if executions is None:
-            executions = [config.execution()] * len(methods)
-        schema = task_schema(self.env.task)
-        self.policies = [
-            [
-                Policy(
-                    r,
-                    flow_steps=config.flow_steps,
-                    action_steps=config.action_steps,
-                    gripper=grip,
-                    exec_tempo=execution,
-                    ctrl_dt=self.env.ctrl_dt,
-                    schema=schema,
-                    object_key=self.env.task.motion_key(),
-                )
-                for r in runs
-            ]
-            for runs, execution in zip(methods, executions)
-        ]
+        self.policies = [[make(self.env) for make in row] for row in members]
 
     def run(self, spec: TrialSpec) -> ClosedLoopTrial:
         """One trial; with a video path, also render it to that MP4 file."""
@@ -309,9 +321,9 @@ _worker: _Worker | None = None
 """This process's worker (a pool process holds exactly one)."""
 
 
-def _init_worker(task: str, methods: list[list[str]], config: EvalConfig, executions) -> None:
+def _init_worker(task: str, members: list[tuple], config: EvalConfig) -> None:
     global _worker
-    _worker = _Worker(task, methods, config, executions)
+    _worker = _Worker(task, members, config)
 
 
 def _run_trial(spec: TrialSpec) -> ClosedLoopTrial:
@@ -320,40 +332,34 @@ def _run_trial(spec: TrialSpec) -> ClosedLoopTrial:
     return _worker.run(spec)
 
 
-def plan_trials(
-    methods: list[Method], labels: list[str], config: EvalConfig, staging: Path | None
-) -> list[TrialSpec]:
-    """Every method's trials, in (configuration, training seed, sampling seed) order; the
+def plan_trials(rows: list[PolicyRow], config: EvalConfig, staging: Path | None) -> list[TrialSpec]:
+    """Every row's trials, in (configuration, training seed, sampling seed) order; the
     first ``config.video`` of each are rendered into ``staging``."""
     from egospeedup.eval.video import file_label
     from egospeedup.sim.tasks import eval_configs
 
     configs = eval_configs(config.task, config.trials)
     specs = []
-    for r, m in enumerate(methods):
+    for r, row in enumerate(rows):
+        members = len(row.members)
         order = [
-            (ci, j, s)
-            for ci in range(config.trials)
-            for j in range(len(m.runs))
-            for s in config.seeds
+            (ci, j, s) for ci in range(config.trials) for j in range(members) for s in config.seeds
         ]
         for n, (ci, j, s) in enumerate(order):
             path = None
             if n < config.video and staging is not None:
-                tag = f"_t{j}" if len(m.runs) > 1 else ""
-                path = str(staging / f"{file_label(labels[r])}{tag}_c{ci:03d}_s{s}.mp4")
+                tag = f"_t{j}" if members > 1 else ""
+                path = str(staging / f"{file_label(row.label)}{tag}_c{ci:03d}_s{s}.mp4")
             specs.append(TrialSpec(r, j, ci, configs[ci], s, path))
     return specs
 
 
-def _run_all(
-    specs: list[TrialSpec], methods: list[Method], config: EvalConfig, progress: bool, executions
-):
+def _run_all(specs: list[TrialSpec], rows: list[PolicyRow], config: EvalConfig, progress: bool):
     import multiprocessing as mp
 
     from egospeedup.display import progress_bar
 
-    args = (config.task, [[str(x) for x in m.runs] for m in methods], config, executions)
+    args = (config.task, [row.members for row in rows], config)
     results: list[ClosedLoopTrial] = []
     with progress_bar(len(specs), f"eval {config.task}", "trial", progress) as bar:
         if config.workers == 1:
@@ -393,9 +399,6 @@ def evaluate_runs(
             without a report folder.
         InputError: a run that does not fit the task, or stopped before its steps.
     """
-    import shutil
-    import tempfile
-
     if config.video:
         from egospeedup.eval.video import ensure_offscreen_gl
 
@@ -434,14 +437,70 @@ def evaluate_runs(
             raise UsageError(f"--label repeats a name: {labels}")
     elif len(set(labels)) < len(labels):
         labels = [str(r) for r in run_dirs]
-    executions = None  # one execution for every method (or none)
+    grid = [(m, lab, config.execution()) for m, lab in zip(methods, labels)]
     if len(config.executions) > 1:  # one row per method and tempo, the first the reference
-        rows = [(m, lab, et) for m, lab in zip(methods, labels) for et in config.executions]
-        methods = [m for m, _, _ in rows]
-        labels = [f"{lab} {et.label()}" for _, lab, et in rows]
-        executions = [et for _, _, et in rows]
-        if len(set(labels)) < len(labels):
-            labels = [f"{lab} {et.source}" for _, lab, et in rows]
+        grid = [(m, lab, et) for m, lab in zip(methods, labels) for et in config.executions]
+        names = [f"{lab} {et.label()}" for _, lab, et in grid]
+        if len(set(names)) < len(names):
+            names = [f"{lab} {et.source}" for _, lab, et in grid]
+        grid = [(m, name, et) for (m, _, et), name in zip(grid, names)]
+
+    def inputs(m: Method, et) -> dict:
+        runs = [
+            {
+                "run_dir": str(r),
+                **run_info[str(r)],
+                "flow_steps": config.flow_steps or run_info[str(r)]["train_flow_steps"],
+                "checkpoint_sha256": _sha256(r / "checkpoint.pt"),
+            }
+            for r in m.runs
+        ]
+        return {"runs": runs, **({"execution": et.record()} if len(config.executions) > 1 else {})}
+
+    rows = [
+        PolicyRow(
+            label,
+            tuple(ToolPolicy(str(r), config, et) for r in m.runs),
+            inputs(m, et),
+        )
+        for m, label, et in grid
+    ]
+    run_dirs_of = {row.label: [str(r) for r in m.runs] for row, (m, _, _) in zip(rows, grid)}
+    return evaluate_policies(rows, config, out_dir, progress=progress, run_dirs=run_dirs_of)
+
+
+def evaluate_policies(
+    rows: list[PolicyRow],
+    config: EvalConfig,
+    out_dir: str | Path | None = None,
+    *,
+    progress: bool = False,
+    run_dirs: dict[str, list[str]] | None = None,
+) -> dict:
+    """Closed-loop evaluation of any policies, row by row (:class:`PolicyRow`): the
+    trials of :func:`evaluate_runs` for policies that are not run directories (a stock
+    LeRobot policy behind an :class:`egospeedup.execution.Executor`, say). Rows pair
+    trial for trial; the first is the reference. Writes what :func:`evaluate_runs`
+    writes; ``run_dirs``: each row's run directories for the record (default: none).
+
+    Raises:
+        UsageError: no rows, or videos without a report folder.
+    """
+    import shutil
+    import tempfile
+
+    if not rows:
+        raise UsageError("give at least one policy to evaluate")
+    labels = [row.label for row in rows]
+    if config.video:
+        from egospeedup.eval.video import ensure_offscreen_gl
+
+        ensure_offscreen_gl()  # before MuJoCo is imported, here and in the workers
+        if out_dir is None:
+            raise UsageError("--video needs a report folder: add -o REPORT_DIR")
+    from egospeedup.sim.env import UR5eEnv
+
+    env = UR5eEnv(config.task)
     staging: Path | None = None
     made_out = False
     if config.video:
@@ -451,9 +510,9 @@ def evaluate_runs(
         made_out = not Path(out_dir).exists()
         Path(out_dir).mkdir(parents=True, exist_ok=True)
         staging = Path(tempfile.mkdtemp(prefix=".videos.", suffix=".tmp", dir=out_dir))
-    specs = plan_trials(methods, labels, config, staging)
+    specs = plan_trials(rows, config, staging)
     try:
-        results = _run_all(specs, methods, config, progress, executions)
+        results = _run_all(specs, rows, config, progress)
     except BaseException:
         if staging is not None:
             shutil.rmtree(staging, ignore_errors=True)
@@ -462,30 +521,15 @@ def evaluate_runs(
                     Path(out_dir).rmdir()
         raise
     results = [replace(t, video=f"videos/{t.video}") if t.video is not None else t for t in results]
-    aggs = aggregate(results, len(methods), tasks.failure_kinds(config.task))
+    aggs = aggregate(results, len(rows), tasks.failure_kinds(config.task))
+    run_dirs = run_dirs or {}
     report = {
         "provenance": run_record(
-            "eval",
-            config.record(env.task.time_limit),
-            {
-                label: {
-                    "runs": [
-                        {
-                            "run_dir": str(r),
-                            **run_info[str(r)],
-                            "flow_steps": config.flow_steps or run_info[str(r)]["train_flow_steps"],
-                            "checkpoint_sha256": _sha256(r / "checkpoint.pt"),
-                        }
-                        for r in m.runs
-                    ],
-                    **({"execution": executions[i].record()} if executions else {}),
-                }
-                for i, (label, m) in enumerate(zip(labels, methods))
-            },
+            "eval", config.record(env.task.time_limit), {row.label: row.inputs for row in rows}
         ),
         "runs": [
-            {"label": label, "run_dirs": [str(r) for r in m.runs], **agg}
-            for label, m, agg in zip(labels, methods, aggs)
+            {"label": row.label, "run_dirs": run_dirs.get(row.label, []), **agg}
+            for row, agg in zip(rows, aggs)
         ],
         "trials": [{**asdict(t), "run": labels[t.run]} for t in results],
         "table": eval_table(labels, aggs, config.task),

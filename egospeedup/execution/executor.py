@@ -97,6 +97,8 @@ class Executor:
         flatten: observation -> (D,) vector (default: ``obs_keys``, or the array itself).
         ctrl_dt: the control period (s), for the ``substep`` history.
         action_dim: A, checked on every chunk (default: the first chunk's).
+        on_reset: called with the trial's seed at every :meth:`reset` (a policy that
+            samples reseeds its noise there).
     """
 
     def __init__(
@@ -118,6 +120,7 @@ class Executor:
         flatten: Callable[[object], np.ndarray] | None = None,
         ctrl_dt: float = 0.1,
         action_dim: int | None = None,
+        on_reset: Callable[[int | None], None] | None = None,
     ) -> None:
         if not callable(policy):
             raise UsageError(f"the policy {policy!r} is not callable")
@@ -165,6 +168,7 @@ class Executor:
         self._flatten = flatten
         self.ctrl_dt = float(ctrl_dt)
         self.action_dim = action_dim
+        self.on_reset = on_reset
         self._history: deque[np.ndarray] = deque(maxlen=self.obs_steps)
         self._queue: deque[np.ndarray] = deque()
         self._grip_closed = False
@@ -178,8 +182,16 @@ class Executor:
         self.last_disagreement: float | None = None
 
     # ---------------------------------------------------------------- the loop
-    def reset(self) -> None:
-        """Forget the history, the queued entries and the phase (start of a trial)."""
+    def act(self, obs, past: dict | None = None) -> np.ndarray:
+        """:meth:`step` without a phase from the loop (the interface of the tool's
+        evaluation loop, ``policy.act(obs, past)``)."""
+        return self.step(obs, past=past)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Forget the history, the queued entries and the phase (start of a trial);
+        ``seed`` goes to ``on_reset`` (the policy's own sampling seed), where given."""
+        if self.on_reset is not None:
+            self.on_reset(seed)
         self._history.clear()
         self._queue.clear()
         self._grip_closed = False
