@@ -16,6 +16,14 @@ import numpy as np
 
 #: Default threshold on the gripper command: above it counts as closed.
 GRIP_THRESHOLD = 0.5
+
+
+def is_closed(command, threshold: float = GRIP_THRESHOLD):
+    """The one rule for a gripper command: closed when strictly above ``threshold``
+    (scalars or arrays; at the threshold it is open)."""
+    return np.asarray(command) > threshold if np.ndim(command) else float(command) > threshold
+
+
 #: Default object displacement (m) from its pose at the grasp that marks the onset of
 #: manipulation.
 MOTION_TOLERANCE = 0.01
@@ -84,7 +92,7 @@ def gripper_events(grip: np.ndarray, threshold: float = GRIP_THRESHOLD) -> tuple
             opens again.
     """
     g = np.asarray(grip, dtype=np.float64).reshape(-1)
-    closed = g > threshold
+    closed = is_closed(g, threshold)
     if not closed.any():
         raise SegmentationError("the gripper never closes (no grasp event)")
     close = int(np.argmax(closed))

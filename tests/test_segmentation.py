@@ -260,3 +260,19 @@ def test_auto_onset_finds_object_pos_and_robomimic_object(tmp_path):
         assert f"obs/{key}" in desc
     with pytest.raises(SegmentationError, match="10 or 14 per object"):
         object_points("object", np.zeros((3, 9)))
+
+
+def test_one_gripper_closed_rule_everywhere():
+    """A command at the threshold is open for segment, the online tracker and the grasp
+    timing alike (one rule: egospeedup.events.is_closed; the grasp timing and the
+    demonstrators call it too)."""
+    from egospeedup.events import GRIP_THRESHOLD, gripper_events, is_closed
+    from egospeedup.execution import PhaseSchema, PhaseTracker
+    from egospeedup.sim import constants as C
+
+    assert C.GRIPPER_CLOSED_THRESHOLD == GRIP_THRESHOLD
+    assert not is_closed(GRIP_THRESHOLD) and is_closed(np.nextafter(GRIP_THRESHOLD, 1))
+    grip = np.array([0.0, GRIP_THRESHOLD, 1.0, 1.0, GRIP_THRESHOLD, 0.0])
+    assert gripper_events(grip) == (2, 4)
+    tr = PhaseTracker(PhaseSchema.parse("a,b:close,c:open"))
+    assert [tr.executed(g) for g in grip] == [0, 0, 1, 1, 2, 2]

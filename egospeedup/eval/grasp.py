@@ -27,6 +27,7 @@ import statistics
 
 import numpy as np
 
+from egospeedup.events import is_closed
 from egospeedup.sim import constants as C
 from egospeedup.sim import tasks
 
@@ -87,7 +88,7 @@ class GraspTimer:
             return out
         a = np.asarray(self.rows)
         grip, opening, z, rel, speed, track = a[:, 0], a[:, 1], a[:, 2], a[:, 3:6], a[:, 6], a[:, 7]
-        closed = grip >= C.GRIPPER_CLOSED_THRESHOLD
+        closed = is_closed(grip)
         out["reopen"] = int(np.sum(closed[:-1] & ~closed[1:]))
         if not closed.any():
             return out

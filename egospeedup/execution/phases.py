@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from egospeedup.errors import UsageError
-from egospeedup.events import GRIP_THRESHOLD, MOTION_TOLERANCE, object_points
+from egospeedup.events import GRIP_THRESHOLD, MOTION_TOLERANCE, is_closed, object_points
 
 EVENTS: tuple[str, ...] = ("close", "motion", "open", "external")
 """The events that can start a phase after the first (module docstring)."""
@@ -227,7 +227,7 @@ class PhaseTracker:
 
     def executed(self, gripper_command: float) -> int:
         """The gripper command executed at this step; returns the phase."""
-        closed = float(gripper_command) > self.threshold
+        closed = is_closed(float(gripper_command), self.threshold)
         event = "close" if closed and not self._closed else None
         if not closed and self._closed:
             event = "open"

@@ -7,6 +7,8 @@ recording period of the human demonstrations, 20 Hz.
 
 from __future__ import annotations
 
+from egospeedup.events import GRIP_THRESHOLD
+
 SIM_DT = 0.002
 """Physics time step (s)."""
 CTRL_DT = 0.1
@@ -54,8 +56,9 @@ ARM_ACTION = slice(0, 6)
 """The joint-position targets in an action."""
 GRIPPER_ACTION = 6
 """Index of the gripper command in an action."""
-GRIPPER_CLOSED_THRESHOLD = 0.5
-"""A gripper command above this counts as 'closed' (used by segmentation)."""
+GRIPPER_CLOSED_THRESHOLD = GRIP_THRESHOLD
+"""A gripper command above this counts as 'closed' (:func:`egospeedup.events.is_closed`,
+the one rule, :data:`egospeedup.events.GRIP_THRESHOLD` its one value)."""
 TCP_OFFSET = 0.165
 """Tool centre point: between the fingertips, this far from the flange along its axis (m)."""
 GRIPPER_SETTLE = 0.5

@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from egospeedup.events import is_closed
 from egospeedup.sim import constants as C
 from egospeedup.sim.env import UR5eEnv
 from egospeedup.sim.ik import TcpIK, down_rotation
@@ -105,7 +106,7 @@ def _operator_path(
             hold(rng.uniform(*timing.hesitate))
         if wp.kind == "grip":
             grip = wp.grip
-            wait = timing.close_wait if wp.grip > 0.5 else timing.open_wait
+            wait = timing.close_wait if is_closed(wp.grip) else timing.open_wait
             hold(C.GRIPPER_SETTLE + rng.uniform(*wait))
             continue
         lo, hi = timing.speed[wp.kind]
@@ -220,7 +221,7 @@ def _human_moves(
     pos = np.array(start, dtype=float)
     for wp in plan:
         if wp.kind == "grip":
-            reaction = timing.grip_reaction[0 if wp.grip > 0.5 else 1]
+            reaction = timing.grip_reaction[0 if is_closed(wp.grip) else 1]
             out.append((wp, C.GRIPPER_STROKE / 2 / C.GRIPPER_SPEED + reaction))
             continue
         dist = float(np.linalg.norm(np.array(wp.pos) - pos))
