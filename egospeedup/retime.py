@@ -276,17 +276,38 @@ class RetimeSummary:
     """Mean per-step tempo over all steps."""
     padded_fraction: float
     """Fraction of chunk entries whose index ran past the episode's last action."""
+    padded_episodes: tuple[tuple[str, int, float], ...] = ()
+    """(name, steps, padded share) of every episode more than :data:`WARN_PADDED` of whose
+    chunk entries are padding (an episode too short for the horizon at its tempo)."""
+
+    @property
+    def warnings(self) -> list[str]:
+        """Lines for stderr: more than :data:`WARN_PADDED` of all entries, or of some
+        episode's, are padding."""
+        out = []
+        if self.padded_fraction > WARN_PADDED:
+            out.append(
+                f"warning: {100 * self.padded_fraction:.0f}% of the chunk entries of "
+                f"{self.path} are padding (H={self.horizon}, mean tempo "
+                f"{self.mean_tempo:.2f}); a smaller --horizon or tempo keeps more of the "
+                "demonstrations"
+            )
+        if self.padded_episodes:
+            few = ", ".join(
+                f"{n} ({t} steps, {100 * f:.0f}%)" for n, t, f in self.padded_episodes[:5]
+            )
+            more = len(self.padded_episodes) - 5
+            out.append(
+                f"warning: {len(self.padded_episodes)} episode(s) of {self.path} are mostly "
+                f"padding at H={self.horizon}: {few}{f' and {more} more' if more > 0 else ''}; "
+                "their chunks repeat the last action"
+            )
+        return out
 
     @property
     def warning(self) -> str | None:
-        """A line for stderr when more than :data:`WARN_PADDED` of the entries are padding."""
-        if self.padded_fraction <= WARN_PADDED:
-            return None
-        return (
-            f"warning: {100 * self.padded_fraction:.0f}% of the chunk entries of {self.path} "
-            f"are padding (H={self.horizon}, mean tempo {self.mean_tempo:.2f}); a smaller "
-            "--horizon or tempo keeps more of the demonstrations"
-        )
+        """The warnings as one text (None without any)."""
+        return "\n".join(self.warnings) or None
 
 
 def retime_file(
@@ -417,6 +438,7 @@ def retime_file(
             digest.update(ep.name.encode() + a.tobytes())
             if ep.boundaries is not None:
                 digest.update(ep.boundaries.tobytes())
+            _check_finite_observations(fin, robot_path, ep.name)
 
     method = "egospeedup" if phase_tempo is not None else "demospeedup" if labels else "global"
     config = {
@@ -454,6 +476,7 @@ def retime_file(
     from egospeedup.display import progress_bar
 
     total_steps, tempo_sum, pad_sum = 0, 0.0, 0
+    padded_episodes: list[tuple[str, int, float]] = []
     episodes = {e.name: e for e in index.episodes}
     with atomic_output(out_path) as tmp:
         # A byte copy keeps every object exactly (datasets with their chunking and
@@ -484,6 +507,9 @@ def retime_file(
                 total_steps += ep.length
                 tempo_sum += float(v.sum())
                 pad_sum += int(pad.sum())
+                share = float(pad.mean()) if pad.size else 0.0
+                if share > WARN_PADDED:
+                    padded_episodes.append((name, int(pad.shape[0]), share))
                 bar.update(1)
             dout.attrs["retime_method"] = method
             dout.attrs["retime_horizon"] = horizon
@@ -503,7 +529,35 @@ def retime_file(
         steps=total_steps,
         mean_tempo=tempo_sum / max(total_steps, 1),
         padded_fraction=pad_sum / max(total_steps * horizon, 1),
+        padded_episodes=tuple(padded_episodes),
     )
+
+
+def _check_finite_observations(f, path: Path, episode: str) -> None:
+    """Refuse an episode whose floating observations hold NaN or infinity (a policy
+    trained on them learns nothing; ``train`` would refuse them later).
+
+    Raises:
+        InputError: naming the episode, the observation and the first step.
+    """
+    import h5py
+
+    from egospeedup.errors import InputError
+
+    obs = f["data"][episode].get("obs")
+    if not isinstance(obs, h5py.Group):
+        return
+    for key, ds in obs.items():
+        if not isinstance(ds, h5py.Dataset) or not np.issubdtype(ds.dtype, np.floating):
+            continue
+        bad = ~np.isfinite(ds[()].reshape(ds.shape[0], -1)).all(axis=1)
+        if bad.any():
+            raise InputError(
+                path,
+                f"episode {episode!r}",
+                f"obs/{key} is not finite at step {int(np.argmax(bad))} "
+                f"({int(bad.sum())} step(s)); expected finite observations",
+            )
 
 
 def _phases_from_tempo_table(tempo_path: str | Path) -> Path | None:

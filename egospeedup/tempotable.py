@@ -297,7 +297,8 @@ def tempo_rows(path: Path):
 def read_tempo_table(path: str | Path, index: RobotIndex) -> dict[str, NDArray[np.float64]]:
     """Read a tempo table and check it covers every episode and phase of ``index``.
 
-    ``phase`` may be an index or, where the robot file has ``phase_names``, a name.
+    ``phase`` may be an index or, where the robot file has ``phase_names``, a name; a
+    ``phase_name`` column, where the file has names, must name the same phase.
 
     Returns:
         episode name -> (P,) float64 tempo.
@@ -333,6 +334,14 @@ def read_tempo_table(path: str | Path, index: RobotIndex) -> dict[str, NDArray[n
             raise InputError(path, line, f"phase {ptxt!r} is not valid; expected {valid}")
         if not 0 <= p < num_phases:
             raise InputError(path, line, f"phase {p} out of range; expected 0..{num_phases - 1}")
+        named = (row.get("phase_name") or "").strip()
+        if named and index.phase_names and named != index.phase_names[p]:
+            raise InputError(
+                path,
+                line,
+                f"phase {p} is named {named!r}; phase {p} of {index.path} is "
+                f"{index.phase_names[p]!r} (its phases: {', '.join(index.phase_names)})",
+            )
         try:
             v = float(ttxt)
         except ValueError:

@@ -428,3 +428,46 @@ def test_cli_imports_inside_commands_only_what_would_slow_every_start():
         code = f"import sys, {module}; print('torch' in sys.modules or 'mujoco' in sys.modules)"
         res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
         assert res.stdout.strip() == "True", f"{module} is light: import it at the top"
+
+
+def test_retime_refuses_a_table_whose_phase_names_are_not_the_files(
+    tmp_path, cli, robot_file, human_file
+):
+    rc, _, err = cli("tempo", robot_file, human_file, "-o", tmp_path / "tempo.csv")
+    assert rc == 0, err
+    rows = (tmp_path / "tempo.csv").read_text().splitlines()
+    head = rows[0].split(",")
+    col = head.index("phase_name")
+    first = rows[1].split(",")
+    first[col] = "somewhere_else"
+    (tmp_path / "relabelled.csv").write_text(
+        "\n".join([rows[0], ",".join(first), *rows[2:]]) + "\n"
+    )
+    rc, _, err = cli(
+        "retime", robot_file, "--tempo", tmp_path / "relabelled.csv", "-o", tmp_path / "r.h5"
+    )
+    assert rc != 0 and "relabelled.csv" in err and "line 2" in err
+    assert "named 'somewhere_else'" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "r.h5").exists()
+
+
+def test_retime_names_short_episodes_and_refuses_nan_observations(tmp_path, cli):
+    from egospeedup.synthetic import make_robot_file
+
+    short = make_robot_file(tmp_path / "short.h5", episodes=3, phase_means=(2, 2, 2, 2), seed=1)
+    rc, _, err = cli("retime", short, "--factor", 2, "-o", tmp_path / "s.h5")
+    assert rc == 0, err
+    assert "mostly padding at H=16" in err and "steps," in err  # named, with the share
+    nan = make_robot_file(tmp_path / "nan.h5", episodes=2, seed=2)
+    with h5py.File(nan, "r+") as f:
+        name = sorted(f["data"])[1]
+        key = next(k for k in f["data"][name]["obs"] if f["data"][name]["obs"][k].dtype.kind == "f")
+        ds = f["data"][name]["obs"][key]
+        v = ds[()]
+        v.reshape(v.shape[0], -1)[3, 0] = np.nan
+        ds[...] = v
+    before = nan.read_bytes()
+    rc, _, err = cli("retime", nan, "--factor", 2, "-o", tmp_path / "n.h5")
+    assert rc != 0 and f"episode {name!r}" in err and f"obs/{key} is not finite at step 3" in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "n.h5").exists()
+    assert nan.read_bytes() == before  # the input is never modified
