@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from egospeedup.errors import UsageError
 from egospeedup.eval.runner import EvalConfig, evaluate_runs
 from egospeedup.eval.stats import ClosedLoopTrial, aggregate, paired_t_test
 from egospeedup.policy.train import train
@@ -295,3 +296,17 @@ def test_eval_bad_arm_limit_is_one_line_and_runs_nothing(tiny_run, cli, option, 
     assert rc != 0 and says in err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert not out.exists()
+
+
+def test_first_config_plans_another_range_of_the_same_configurations():
+    from egospeedup.eval.runner import PolicyRow, plan_trials
+    from egospeedup.sim.tasks import eval_configs
+
+    rows = [PolicyRow("a", (None,), {})]
+    specs = plan_trials(rows, EvalConfig("block", trials=3, first_config=50), None)
+    assert [s.config for s in specs] == [50, 51, 52]
+    assert specs[1].config_dict == eval_configs("block", 52)[51]  # the same configuration
+    assert "first_config" not in EvalConfig("block").record(40.0)
+    assert EvalConfig("block", first_config=50).record(40.0)["first_config"] == 50
+    with pytest.raises(UsageError, match="first-config"):
+        EvalConfig("block", first_config=-1)

@@ -240,6 +240,15 @@ def eval_(
     trials: Annotated[
         int, typer.Option(min=1, help="Held-out evaluation configurations per seed.")
     ] = 20,
+    first_config: Annotated[
+        int,
+        typer.Option(
+            min=0,
+            metavar="N",
+            help="Start at configuration N (e.g. 50: a range the tracked evaluations do not "
+            "use, for choosing a method's parameters).",
+        ),
+    ] = 0,
     seeds: Annotated[
         list[int] | None,
         typer.Option(
@@ -462,6 +471,7 @@ def eval_(
     config = EvalConfig(
         task.value,
         trials=trials,
+        first_config=first_config,
         seeds=tuple(seeds or ()),
         workers=workers,
         action_steps=8 if action_steps is None else action_steps,

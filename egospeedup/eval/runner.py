@@ -46,6 +46,9 @@ class EvalConfig:
     report (default: the run folders' names). ``accel_limit`` (rad/s^2), ``jerk_limit``
     (rad/s^3 or None), ``speed_tolerance`` (rad/s) and ``tcp_stop`` (m/s or None): the
     arm's limits (:class:`egospeedup.sim.servo.ArmLimits`), the same for every method.
+    ``first_config``: evaluate configurations ``first_config ..`` instead of ``0 ..``
+    (a range no tracked evaluation uses, for choosing a method's parameters without
+    looking at the held-out trials the tables report).
     """
 
     task: str
@@ -62,6 +65,7 @@ class EvalConfig:
     exec_entries: int | None = None
     force_table: bool = False
     labels: tuple[str, ...] = ()
+    first_config: int = 0
     accel_limit: float = DEFAULT_ACCEL_LIMIT
     jerk_limit: float | None = None
     speed_tolerance: float = SPEED_TOLERANCE
@@ -83,7 +87,13 @@ class EvalConfig:
         # parsed once (a tempo table read here, not again in every worker): one clear error
         # for a bad --exec-tempo, before any work
         object.__setattr__(self, "_executions", self._parse_executions())
-        for name, low in (("trials", 1), ("workers", 1), ("action_steps", 1), ("video", 0)):
+        for name, low in (
+            ("trials", 1),
+            ("workers", 1),
+            ("action_steps", 1),
+            ("video", 0),
+            ("first_config", 0),
+        ):
             if getattr(self, name) < low:
                 raise UsageError(
                     f"--{name.replace('_', '-')} must be >= {low}, got {getattr(self, name)}"
@@ -146,6 +156,8 @@ class EvalConfig:
             del d["labels"]
         for k in ("accel_limit", "jerk_limit", "speed_tolerance", "tcp_stop"):
             del d[k]
+        if not self.first_config:  # the default range: the record stays as it was
+            del d["first_config"]
         d["arm"] = self.limits().record()
         del d["force_table"]
         if not self._executions:  # a plain evaluation's record stays as it was
@@ -338,7 +350,8 @@ def plan_trials(rows: list[PolicyRow], config: EvalConfig, staging: Path | None)
     from egospeedup.eval.video import file_label
     from egospeedup.sim.tasks import eval_configs
 
-    configs = eval_configs(config.task, config.trials)
+    first = config.first_config
+    configs = eval_configs(config.task, config.trials, first)
     specs = []
     for r, row in enumerate(rows):
         members = len(row.members)
@@ -349,8 +362,8 @@ def plan_trials(rows: list[PolicyRow], config: EvalConfig, staging: Path | None)
             path = None
             if n < config.video and staging is not None:
                 tag = f"_t{j}" if members > 1 else ""
-                path = str(staging / f"{file_label(row.label)}{tag}_c{ci:03d}_s{s}.mp4")
-            specs.append(TrialSpec(r, j, ci, configs[ci], s, path))
+                path = str(staging / f"{file_label(row.label)}{tag}_c{first + ci:03d}_s{s}.mp4")
+            specs.append(TrialSpec(r, j, first + ci, configs[ci], s, path))
     return specs
 
 

@@ -106,10 +106,14 @@ EVAL_SEED_KEY = 915_273_641
 """Root of the held-out evaluation configurations; demonstrations never draw from it."""
 
 
-def eval_configs(task: str, n: int) -> list[dict]:
-    """The task's fixed held-out evaluation configurations (the first ``n`` of them)."""
+def eval_configs(task: str, n: int, first: int = 0) -> list[dict]:
+    """The task's fixed held-out evaluation configurations: ``n`` of them from index
+    ``first`` (each drawn from its own index, so configuration ``i`` is the same in any
+    range)."""
     t = get(task)
-    return [t.sample_config(np.random.default_rng([EVAL_SEED_KEY, i])) for i in range(n)]
+    return [
+        t.sample_config(np.random.default_rng([EVAL_SEED_KEY, i])) for i in range(first, first + n)
+    ]
 
 
 _discover()
