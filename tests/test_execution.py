@@ -460,3 +460,20 @@ def test_any_policy_behind_an_executor_is_evaluated_on_the_same_trials():
     r = evaluate_policies([PolicyRow("own", members, {})], EvalConfig("block", trials=1))
     got = [{k: t[k] for k in TRIAL_FIELDS} for t in r["trials"]]
     assert got == _tracked("nominal", {0})
+
+
+def test_the_gripper_phases_take_the_human_cap(tmp_path):
+    names = ("approach", "grasp", "place", "release")
+    table = tmp_path / "tempo.csv"
+    table.write_text(
+        "demo,phase,tempo,phase_name\n"
+        + "".join(f"d,{p},{1.5 + p},{n}\n" for p, n in enumerate(names))
+    )
+    starts = ("start", "close", "motion", "open")
+    et = parse_exec_tempo(f"limit@{table}:gripper", names, limits=_limits(), phase_starts=starts)
+    assert et.tempi == (6.0, 2.5, 6.0, 4.5) and et.phase_names == names
+    assert parse_exec_tempo(f"limit@{table}", names, limits=_limits()).tempi == (1.5, 2.5, 3.5, 4.5)
+    with pytest.raises(UsageError, match="start events"):
+        parse_exec_tempo(f"limit@{table}:gripper", names, limits=_limits())
+    with pytest.raises(UsageError, match="not the task's"):
+        parse_exec_tempo(f"limit@{table}:grip", names, limits=_limits())

@@ -38,7 +38,7 @@ def twin_of(label: str) -> str | None:
     Global Nx for a global tempo N (``retime --factor N``), EgoSpeedUp for its tempo
     table; None if there is none."""
     m = registry.REGISTRY.get(label)
-    if m is None or m.trains:
+    if m is None or m.trains or m.exec_limit:
         return None
     for r in registry.in_table("I"):
         if m.exec_tempo is not None and r.make == registry.Retime(factor=m.exec_tempo):

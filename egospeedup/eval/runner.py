@@ -133,6 +133,7 @@ class EvalConfig:
                 task=self.task,
                 force_table=self.force_table,
                 limits=joints,
+                phase_starts=tasks.task_class(self.task).phase_starts,
             )
             for spec in specs
         )

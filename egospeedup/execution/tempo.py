@@ -169,6 +169,7 @@ def parse_exec_tempo(
     task: str | None = None,
     force_table: bool = False,
     limits: JointLimits | None = None,
+    phase_starts: Sequence[str] | None = None,
 ) -> ExecTempo:
     """``--exec-tempo``: a number >= 1, a tempo table CSV of the schema's phases, or a
     limit-aware tempo.
@@ -176,7 +177,8 @@ def parse_exec_tempo(
     ``limit`` plans every chunk as fast as ``limits`` allow, up to
     :data:`DEFAULT_LIMIT_CAP`; ``limit@4`` caps it at 4; ``limit@TEMPO.csv`` caps each
     phase at the table's tempo; ``limit@TEMPO.csv:grasp,release`` caps only the named
-    phases at the table's tempo and the others at :data:`DEFAULT_LIMIT_CAP`; a suffix
+    phases at the table's tempo and the others at :data:`DEFAULT_LIMIT_CAP` (``:gripper``:
+    the phases whose start event, ``phase_starts``, is a gripper close or open); a suffix
     ``~D`` (``limit~0.05``) lowers the cap where consecutive plans disagree, with scale
     ``D`` rad (:attr:`ExecTempo.unsure`).
 
@@ -193,7 +195,7 @@ def parse_exec_tempo(
     """
     text = str(spec).strip()
     if text.startswith("limit"):
-        return _parse_limit(text, phase_names, history, task, force_table, limits)
+        return _parse_limit(text, phase_names, history, task, force_table, limits, phase_starts)
     try:
         v = float(text)
     except ValueError:
@@ -225,7 +227,7 @@ def parse_exec_tempo(
     )
 
 
-def _parse_limit(text, phase_names, history, task, force_table, limits) -> ExecTempo:
+def _parse_limit(text, phase_names, history, task, force_table, limits, starts) -> ExecTempo:
     if limits is None:
         raise UsageError(f"--exec-tempo {text}: a limit-aware tempo needs the arm's joint limits")
     body, _, unsure_text = text.partition("~")
@@ -239,11 +241,13 @@ def _parse_limit(text, phase_names, history, task, force_table, limits) -> ExecT
             raise UsageError(
                 f"--exec-tempo {text}: the disagreement scale after ~ must be a number > 0 (rad)"
             )
-    et = _parse_limit_caps(body, text, phase_names, history, task, force_table, limits)
+    et = _parse_limit_caps(body, text, phase_names, history, task, force_table, limits, starts)
     return ExecTempo(et.tempi, et.phase_names, text, history, None, None, limits, unsure)
 
 
-def _parse_limit_caps(body, text, phase_names, history, task, force_table, limits) -> ExecTempo:
+def _parse_limit_caps(
+    body, text, phase_names, history, task, force_table, limits, starts
+) -> ExecTempo:
     cap_spec = body.partition("@")[2]
     if body not in ("limit",) and not body.startswith("limit@"):
         raise UsageError(f"--exec-tempo {text}: expected limit[@N|@TEMPO.csv[:phases]][~D]")
@@ -262,6 +266,10 @@ def _parse_limit_caps(body, text, phase_names, history, task, force_table, limit
     if table_tempo.phase_names is None:
         raise UsageError(f"--exec-tempo {text}: expected limit@N or limit@TEMPO.csv[:phases]")
     names = tuple(phase_names)
+    if only == "gripper":
+        if starts is None or len(starts) != len(names):
+            raise UsageError(f"--exec-tempo {text}: :gripper needs the phases' start events")
+        only = ",".join(n for n, e in zip(names, starts) if e in ("close", "open"))
     capped = tuple(p.strip() for p in only.split(",") if p.strip()) if only else names
     unknown = [p for p in capped if p not in names]
     if unknown:

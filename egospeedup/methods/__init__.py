@@ -168,13 +168,21 @@ class Execute:
     Attributes:
         tempo: one execution tempo, or None for the method's tempo table per phase.
         history: ``recorded``, ``interpolated`` or ``substep`` (``--exec-history``).
+        limit: a limit-aware tempo instead (``--exec-tempo limit@<limit>``): its cap, a
+            number, ``{tempo}`` (the method's tempo table per phase), ``{tempo}:gripper``
+            (the table's tempo in the phases a gripper event starts, the default cap
+            elsewhere), or ``""`` (the default cap).
     """
 
     tempo: float | None = None
     history: str = "recorded"
+    limit: str | None = None
 
     def args(self) -> tuple[str, ...]:
-        tempo = "{tempo}" if self.tempo is None else f"{self.tempo:g}"
+        if self.limit is not None:
+            tempo = f"limit@{self.limit}" if self.limit else "limit"
+        else:
+            tempo = "{tempo}" if self.tempo is None else f"{self.tempo:g}"
         return ("--exec-tempo", tempo, "--exec-history", self.history)
 
 
@@ -235,9 +243,14 @@ class Method:
 
     @property
     def exec_tempo(self) -> float | None:
-        """The global execution tempo of an execution-time method (None: per phase, or
-        not one)."""
+        """The global execution tempo of an execution-time method (None: per phase,
+        limit-aware, or not one)."""
         return None if self.run is None else self.run.tempo
+
+    @property
+    def exec_limit(self) -> bool:
+        """Whether an execution-time method plans its chunks within the arm's limits."""
+        return self.run is not None and self.run.limit is not None
 
     @property
     def exec_history(self) -> str | None:
@@ -408,6 +421,22 @@ def _exec(v: float | None, history: str) -> Method:
     )
 
 
+def _limit(tag: str, cap: str, what: str, history: str = "interpolated") -> Method:
+    """Nominal's policies, each chunk planned as fast as the arm's limits allow up to a cap."""
+    return Method(
+        label=f"exec_lim{tag}_{_HISTORY_TAGS[history]}",
+        name=f"Nominal within the arm's limits, {what}, {_HISTORY_NAMES[history]}",
+        table="exec",
+        summary=f"Nominal's policies, each chunk walked as fast as the rated joint speed and "
+        f"the acceleration limit allow ({what}; docs/execution.md), {_HISTORY_NAMES[history]}; "
+        "no training",
+        data="robot",
+        tempo_table="tempo" if "{tempo}" in cap else None,
+        base="nominal",
+        run=Execute(history=history, limit=cap),
+    )
+
+
 _EXEC: tuple[Method, ...] = (
     *(_exec(v, "recorded") for v in (1, 2, 3, 4, 5, 6)),
     *(_exec(v, "interpolated") for v in (2, 3, 4, 5, 6)),
@@ -415,6 +444,10 @@ _EXEC: tuple[Method, ...] = (
     _exec(None, "recorded"),
     _exec(None, "interpolated"),
     _exec(None, "substep"),
+    _limit("2", "2", "cap 2x"),
+    _limit("3", "3", "cap 3x"),
+    _limit("_ego", "{tempo}", "cap the human's phase tempo"),
+    _limit("_grip", "{tempo}:gripper", "the human's tempo in the gripper phases, cap 6x elsewhere"),
 )
 """The execution-time speed-ups (docs/execution.md): Nominal executed at 2-6x with the
 recorded and the interpolated history (the success-speed curves), the substep history
