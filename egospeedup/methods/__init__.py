@@ -448,6 +448,9 @@ _EXEC: tuple[Method, ...] = (
     _limit("3", "3", "cap 3x"),
     _limit("_ego", "{tempo}", "cap the human's phase tempo"),
     _limit("_grip", "{tempo}:gripper", "the human's tempo in the gripper phases, cap 6x elsewhere"),
+    # ~0.1 rad: about the 90th percentile of how much Nominal's consecutive plans disagree
+    # on its own training demonstrations (bench/plan_disagreement.py: Block 0.13, Rope 0.087)
+    _limit("3u", "3~0.1", "cap 3x, lowered where consecutive plans disagree (scale 0.1 rad)"),
 )
 """The execution-time speed-ups (docs/execution.md): Nominal executed at 2-6x with the
 recorded and the interpolated history (the success-speed curves), the substep history
