@@ -421,6 +421,8 @@ def test_limit_tempo_refusals():
         parse_exec_tempo("limit@0.5", names, limits=_limits())
     with pytest.raises(UsageError, match="cap"):
         limit_walk(_line(0.01), _limits(), 8, 0.1, 0.5)
+    with pytest.raises(UsageError, match="substep"):
+        parse_exec_tempo("limit@3", names, "substep", limits=_limits())
     et = parse_exec_tempo("limit@3~0.02", names, limits=_limits())
     assert et.tempi == (3.0,) and et.unsure == 0.02 and et.limits is not None
 

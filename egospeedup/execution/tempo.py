@@ -92,6 +92,11 @@ class ExecTempo:
                 f"the disagreement scale {self.unsure!r} needs a limit-aware tempo and a "
                 "finite number > 0 (rad)"
             )
+        if self.limits is not None and self.history == "substep":
+            raise UsageError(
+                "the substep history needs the tempi before the trial; a limit-aware tempo "
+                "varies along the chunk (use the interpolated history)"
+            )
         if self.limits is not None and self.entries is not None:
             raise UsageError("a limit-aware tempo chooses its entries; drop --exec-entries")
         if self.fn is not None and self.history == "substep":
