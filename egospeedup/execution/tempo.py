@@ -201,10 +201,7 @@ def parse_exec_tempo(
     text = str(spec).strip()
     if text.startswith("limit"):
         return _parse_limit(text, phase_names, history, task, force_table, limits, phase_starts)
-    try:
-        v = float(text)
-    except ValueError:
-        v = None
+    v = _number(text)
     if v is not None:
         if not (math.isfinite(v) and v >= 1.0):
             raise UsageError(
@@ -230,6 +227,14 @@ def parse_exec_tempo(
     return ExecTempo(
         read_phase_tempi(path, phase_names), tuple(phase_names), str(path), history, entries
     )
+
+
+def _number(text: str) -> float | None:
+    """``text`` as a float, or None where it is not a number (a path, say)."""
+    try:
+        return float(text)
+    except ValueError:
+        return None
 
 
 def _parse_limit(text, phase_names, history, task, force_table, limits, starts) -> ExecTempo:
@@ -258,10 +263,7 @@ def _parse_limit_caps(
         raise UsageError(f"--exec-tempo {text}: expected limit[@N|@TEMPO.csv[:phases]][~D]")
     if not cap_spec:
         return ExecTempo((DEFAULT_LIMIT_CAP,), None, text, history, None, None, limits)
-    try:
-        cap = float(cap_spec)
-    except ValueError:
-        cap = None
+    cap = _number(cap_spec)
     if cap is not None:
         if not (math.isfinite(cap) and cap >= 1.0):
             raise UsageError(f"--exec-tempo {text}: the cap must be a finite number >= 1")
