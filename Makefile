@@ -14,7 +14,7 @@ install: $(STAMP)
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[dev]'
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[all,dev]'
 	# robomimic's loader for the interop test, without its own requirements (torchvision,
 	# tensorboard, egl_probe): its SequenceDataset needs only torch, h5py, tqdm, termcolor
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps robomimic==0.3.0
@@ -142,9 +142,8 @@ sweep: install
 	$(PY) bench/tempo_sweep.py
 
 data: install
-	$(BIN)/egospeedup collect --task block --robot-demos 80 --human-demos 40 --seed 0 --workers 2 -o data/block --overwrite
-	$(BIN)/egospeedup collect --task rope --robot-demos 240 --human-demos 40 --seed 0 --workers 2 -o data/rope --overwrite
-	$(BIN)/egospeedup collect --task rope_short --robot-demos 240 --human-demos 40 --seed 0 --workers 2 -o data/rope_short --overwrite
+	$(PY) -c "from egospeedup.sim import tasks; [print(n, *tasks.task_class(n).bundled_demos) for n in tasks.names()]" | \
+	while read t r h; do $(BIN)/egospeedup collect --task $$t --robot-demos $$r --human-demos $$h --seed 0 --workers 2 -o data/$$t --overwrite || exit 1; done
 
 # LeRobot in and out on the bundled example: the retimed example becomes a LeRobot v3.0
 # dataset (resampled by its tempo), which is imported back and segmented.
@@ -242,8 +241,9 @@ paper: install
 # is kept. `make arm-replay`: the bundled demonstrations replayed on the limited arm.
 ARM_ACCELS ?= 5 15
 ARM_TRIALS ?= 25
+TABLE1_TASKS = $$($(PY) -c "import yaml; c = yaml.safe_load(open('experiments/paper/config.yaml')); print(*[t for t in c['tasks'] if t not in c['beside']])")
 arm-sensitivity: install
-	for t in block rope; do \
+	for t in $(TABLE1_TASKS); do \
 	  $(SNAKE) --profile experiments/paper/profiles/local --config out=$(PAPER) -- $(PAPER)/$$t/tempo.csv || exit 1; \
 	  for a in $(ARM_ACCELS); do d=runs/servo/accel$$a/$$t; \
 	    test -f $$d/nominal/eval.json || $(BIN)/egospeedup eval data/policies/paper/$$t/nominal --task $$t \

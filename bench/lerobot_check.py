@@ -44,25 +44,29 @@ def expect(retimed: Path, out: Path, state: str = "", env_state: str = "") -> No
         )
     }
     from egospeedup.episodes import open_robot_file, read_actions, read_robot_index
-    from egospeedup.lerobot import _at, feature_name, resampled_actions
+    from egospeedup.lerobot import feature_name
+    from egospeedup.resample import resample_instants, resample_rows, resampled_actions
 
     index = read_robot_index(retimed, None, require_boundaries=False)
     arrays: dict[str, np.ndarray] = {}
     with open_robot_file(retimed) as f:
         d = f["data"]
-        arrays["fps"] = np.array(float(d.attrs.get("fps", 10.0)))
+        arrays["fps"] = np.array(float(d.attrs["fps"]))
         counts = []
         for e, ep in enumerate(index.episodes):
             g = d[ep.name]
-            s, arrays[f"{e}/action"] = resampled_actions(
-                read_actions(f, retimed, ep.name), g["tempo"][()]
-            )
+            v = np.asarray(g["tempo"][()], np.float64)
+            s = resample_instants(v)
+            a = np.asarray(read_actions(f, retimed, ep.name), np.float64)
+            arrays[f"{e}/action"] = resampled_actions(a, v, s).astype(np.float32)
             per_key = {}
             for k in sorted(g["obs"]):
                 x = np.asarray(g["obs"][k][()])
                 if x.dtype == np.uint8 or x.ndim > 2:
                     continue  # cameras: re-encoded video, not compared value for value
-                per_key[k] = _at(x.astype(np.float64), s).astype(np.float32).reshape(len(s), -1)
+                per_key[k] = (
+                    resample_rows(x.astype(np.float64), s).astype(np.float32).reshape(len(s), -1)
+                )
             for name, keys in groups.items():
                 if keys:
                     arrays[f"{e}/{name}"] = np.concatenate([per_key.pop(k) for k in keys], axis=1)

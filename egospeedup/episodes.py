@@ -2,7 +2,9 @@
 
 Layout (robomimic's)::
 
-    /data                       attrs: fps (robot rate, default 10), phase_names (optional)
+    /data                       attrs: fps (robot rate in Hz; optional, but needed by
+                                whatever compares time: tempo --time-base seconds,
+                                export-lerobot), phase_names (optional)
     /data/<demo>                attrs: phase_boundaries (P+1,) int, 0 = b0 < ... < bP = T
     /data/<demo>/actions        (T, A) float
     /data/<demo>/obs/<key>      (T, ...) any number of observation datasets
@@ -25,7 +27,8 @@ from numpy.typing import NDArray
 from egospeedup.errors import InputError
 from egospeedup.phases import PhaseTable, natural_key
 
-DEFAULT_ROBOT_FPS = 10.0
+SIM_ENV_TYPE = "egospeedup-mujoco"
+"""``env_args`` ``type`` of the files this tool's own simulation writes (its UR5e)."""
 #: Datasets that ``retime`` adds to each episode.
 RETIME_KEYS: tuple[str, ...] = ("action_chunks", "tempo", "chunk_pad")
 
@@ -49,13 +52,36 @@ class EpisodeInfo:
     boundaries_from: str
 
 
+def recorded_rate(path: Path, data: h5py.Group) -> float | None:
+    """The robot rate ``/data`` records (attribute ``fps``, Hz), or None where it records
+    none.
+
+    Raises:
+        InputError: an ``fps`` that is not a positive finite number.
+    """
+    if "fps" not in data.attrs:
+        return None
+    raw = data.attrs["fps"]
+    try:
+        fps = float(np.asarray(raw).reshape(()))
+    except (TypeError, ValueError):
+        fps = float("nan")
+    if not np.isfinite(fps) or fps <= 0:
+        raise InputError(
+            path, "/data", f"attribute fps must be a positive number of Hz, got {raw!r}"
+        )
+    return fps
+
+
 @dataclass(frozen=True)
 class RobotIndex:
     """What a robot file holds, validated, without the bulk data."""
 
     path: Path
     episodes: tuple[EpisodeInfo, ...]
-    fps: float
+    fps: float | None
+    """The ``/data`` attribute ``fps`` in Hz; None where the file records no rate (never
+    guessed: what needs one asks for it)."""
     phase_names: tuple[str, ...] | None
     schema_source: Path | None = None
     """The file the phase names came from: the robot file's ``phase_names``, or (for a
@@ -215,9 +241,7 @@ def read_robot_index(
     path = Path(path)
     with open_robot_file(path) as f:
         data = f["data"]
-        fps = float(data.attrs.get("fps", DEFAULT_ROBOT_FPS))
-        if not np.isfinite(fps) or fps <= 0:
-            raise InputError(path, "/data", f"attribute fps must be a positive number, got {fps}")
+        fps = recorded_rate(path, data)
         phase_names = (
             decode_names(data.attrs["phase_names"]) if "phase_names" in data.attrs else None
         )

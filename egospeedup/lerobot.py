@@ -65,6 +65,10 @@ class Episode:
     data_file: Path
     videos: dict[str, tuple[Path, float, float]]
     """camera feature -> (file, from_timestamp, to_timestamp)."""
+    source: str | None = None
+    """The robot file's episode name export-lerobot recorded (``egospeedup/source_episode``)."""
+    boundaries: tuple[int, ...] | None = None
+    """Its phase boundaries in frames (``egospeedup/phase_boundaries``)."""
 
 
 def _info(root: Path) -> dict:
@@ -144,6 +148,7 @@ def _episodes(root: Path, info: dict) -> list[Episode]:
                             list(r.get("tasks") or []),
                             data,
                             vids,
+                            *_recorded(r),
                         )
                     )
                 except KeyError as exc:
@@ -173,12 +178,31 @@ def _episodes(root: Path, info: dict) -> list[Episode]:
                     for k in cams
                     if info["features"][k]["dtype"] == "video" and info.get("video_path")
                 }
-                out.append(Episode(ep, int(r["length"]), list(r.get("tasks") or []), data, vids))
+                out.append(
+                    Episode(
+                        ep, int(r["length"]), list(r.get("tasks") or []), data, vids, *_recorded(r)
+                    )
+                )
             except (json.JSONDecodeError, KeyError, ValueError) as exc:
                 raise InputError(path, f"line {n}", f"not an episode record ({exc})") from None
     if not out:
         raise InputError(root, "", "lists no episodes")
     return sorted(out, key=lambda e: e.index)
+
+
+SOURCE_EPISODE = "egospeedup/source_episode"
+PHASE_BOUNDARIES = "egospeedup/phase_boundaries"
+"""Columns export-lerobot adds to each episode's row: the robot file's episode name and
+its phase boundaries in frames (LeRobot ignores columns it does not know)."""
+
+
+def _recorded(row: dict) -> tuple[str | None, tuple[int, ...] | None]:
+    """(source episode name, phase boundaries) an episode row records, None where not."""
+    name, b = row.get(SOURCE_EPISODE), row.get(PHASE_BOUNDARIES)
+    return (
+        str(name) if name is not None else None,
+        tuple(int(x) for x in b) if b is not None else None,
+    )
 
 
 def _column(table, name: str, path: Path, shape: tuple[int, ...]) -> np.ndarray:
@@ -213,27 +237,36 @@ def import_lerobot(
 ) -> ImportSummary:
     """A local LeRobot dataset (v3.0, v2.1) -> a robot file of this tool's contract.
 
-    One ``/data/demo_<episode_index>`` per episode in episode order; ``actions`` from
-    ``action``; ``obs/<name>`` per numeric ``observation.*`` feature (and per camera with
-    ``images``, decoded to uint8 (T, H, W, 3)); ``next_obs``; ``/data`` ``fps``,
-    ``total``, ``lerobot_features``, ``lerobot_tasks``; robomimic's ``num_samples`` and
-    ``mask/train``. Frames are ordered by ``frame_index`` within each episode.
+    One ``/data/<name>`` per episode in episode order: the robot file's episode name that
+    ``export-lerobot`` recorded, else ``demo_<episode_index>``; ``actions`` from
+    ``action``; ``obs/<name>`` per numeric ``observation.*`` feature (a feature that
+    export concatenated from several keys, ``--state``/``--env-state``, is split back into
+    them), and per camera with ``images`` (decoded to uint8 (T, H, W, 3)); ``next_obs``;
+    ``phase_boundaries`` and ``/data`` ``phase_names`` where export recorded them;
+    ``/data`` ``fps``, ``total``, ``env_args`` (the source's, where recorded),
+    ``lerobot_features``, ``lerobot_tasks``, ``lerobot_source`` (with ``robot_type``);
+    robomimic's ``num_samples`` and ``mask/train``. Frames are ordered by
+    ``frame_index`` within each episode.
 
     Raises:
         InputError: not a LeRobot folder, an unknown version, a listed episode whose
-            files are missing, a feature of unexpected shape, a missing video with images.
+            files are missing, a feature of unexpected shape, a missing video with images,
+            recorded names or boundaries that do not fit the episodes.
         UsageError: the output exists.
     """
     from egospeedup.atomic import atomic_output
     from egospeedup.display import progress_bar
+    from egospeedup.episodes import validate_boundaries
 
     root, out_path = Path(dataset), Path(out_path)
     if out_path.exists():
         raise UsageError(f"{out_path} already exists; choose another output or remove it")
     info = _info(root)
+    info_path = root / "meta" / "info.json"
     feats = info["features"]
     if "action" not in feats:
-        raise InputError(root / "meta" / "info.json", "features", "has no 'action' feature")
+        raise InputError(info_path, "features", "has no 'action' feature")
+    ours = info.get("egospeedup") or {}
     numeric = [
         k
         for k, f in feats.items()
@@ -243,27 +276,40 @@ def import_lerobot(
     ]
     cams = [k for k, f in feats.items() if f.get("dtype") in CAMERA_DTYPES]
     episodes = _episodes(root, info)
+    names = _episode_names(root, episodes)
     tasks = _tasks(root, info)
-    keys = {k: obs_name(k) for k in numeric + (cams if images else [])}
+    parts = _split_features(info_path, feats, numeric, ours.get("groups") or {})
+    keys = {k: obs_name(k) for k in (cams if images else [])}
+    fmap = {f: "obs/" + k for f, k in keys.items()}
+    kept = {f: feats[f] for f in keys}
+    for feature, pieces in parts.items():
+        for key, lo, hi in pieces:
+            fmap[feature_name(key) if len(pieces) > 1 else feature] = "obs/" + key
+            kept[feature_name(key) if len(pieces) > 1 else feature] = _sub_feature(
+                feats[feature], lo, hi
+            )
+    phase_names = ours.get("phase_names")
     cache: dict[Path, object] = {}
     with atomic_output(out_path) as tmp, h5py.File(tmp, "w") as f:
         data = f.create_group("data")
         total = 0
         with progress_bar(len(episodes), "import", "ep", progress) as bar:
-            for ep in episodes:
+            for ep, name in zip(episodes, names):
                 if ep.data_file not in cache:
                     cache.clear()  # one data file in memory at a time (episodes are in order)
                     cache[ep.data_file] = _read_parquet(ep.data_file)
                 table = cache[ep.data_file]
                 rows = _episode_rows(table, ep, ep.data_file)
                 t = table.take(rows)
-                g = data.create_group(f"demo_{ep.index}")
+                g = data.create_group(name)
                 act = _column(t, "action", ep.data_file, feats["action"]["shape"])
                 g.create_dataset("actions", data=act.reshape(len(act), -1).astype(np.float32))
                 obs = {}
-                for k in numeric:
+                for k, pieces in parts.items():
                     v = _column(t, k, ep.data_file, feats[k]["shape"])
-                    obs[keys[k]] = v.reshape(len(v), -1).astype(np.float32)
+                    v = v.reshape(len(v), -1).astype(np.float32)
+                    for key, lo, hi in pieces:
+                        obs[key] = v[:, lo:hi]
                 if images:
                     for k in cams:
                         obs[keys[k]] = _camera_frames(root, info, ep, k, t)
@@ -271,24 +317,34 @@ def import_lerobot(
                     g.create_dataset(f"obs/{k}", data=v)
                     g.create_dataset(f"next_obs/{k}", data=np.concatenate([v[1:], v[-1:]]))
                 T = len(act)
+                if ep.boundaries is not None:
+                    b = np.asarray(ep.boundaries, dtype=np.int64)
+                    validate_boundaries(
+                        ep.data_file,
+                        f"episode {ep.index} ({PHASE_BOUNDARIES})",
+                        b,
+                        T,
+                        len(phase_names) if phase_names else None,
+                    )
+                    g.attrs["phase_boundaries"] = b
                 g.attrs["num_samples"] = T
                 g.attrs["lerobot_tasks"] = json.dumps(ep.tasks)
                 total += T
                 bar.update(1)
         data.attrs["fps"] = float(info["fps"])
         data.attrs["total"] = total
-        data.attrs["env_args"] = json.dumps(
-            {
-                "env_name": f"lerobot:{info.get('robot_type') or 'unknown'}",
-                "type": 0,
-                "env_kwargs": {},
-            }
-        )
+        if phase_names:
+            data.attrs["phase_names"] = np.array(
+                [str(x) for x in phase_names], dtype=h5py.string_dtype()
+            )
+        env_args = ours.get("env_args") or {
+            "env_name": f"lerobot:{info.get('robot_type') or 'unknown'}",
+            "type": 0,
+            "env_kwargs": {},
+        }
+        data.attrs["env_args"] = json.dumps(env_args)
         data.attrs["lerobot_features"] = json.dumps(
-            {
-                "map": {k: ("obs/" + v) for k, v in keys.items()} | {"action": "actions"},
-                "features": feats,
-            }
+            {"map": fmap | {"action": "actions"}, "features": {**feats, **kept}}
         )
         data.attrs["lerobot_tasks"] = json.dumps(tasks)
         data.attrs["lerobot_source"] = json.dumps(
@@ -298,11 +354,70 @@ def import_lerobot(
                 "robot_type": info.get("robot_type"),
             }
         )
-        names = [f"demo_{e.index}".encode() for e in episodes]
-        f.create_dataset("mask/train", data=np.array(names, dtype="S"))
-    return ImportSummary(
-        out_path, len(episodes), total, sorted(keys.values()), [] if images else cams
-    )
+        f.create_dataset("mask/train", data=np.array([n.encode() for n in names], dtype="S"))
+    obs_keys = sorted([k for p in parts.values() for k, _, _ in p] + list(keys.values()))
+    return ImportSummary(out_path, len(episodes), total, obs_keys, [] if images else cams)
+
+
+def _episode_names(root: Path, episodes: list[Episode]) -> list[str]:
+    """The robot file's episode names export recorded, where every episode has one and
+    they are distinct; else ``demo_<episode_index>``."""
+    recorded = [e.source for e in episodes]
+    if any(n is None for n in recorded):
+        return [f"demo_{e.index}" for e in episodes]
+    bad = [n for n in recorded if not n or "/" in n or recorded.count(n) > 1]
+    if bad:
+        raise InputError(
+            root,
+            SOURCE_EPISODE,
+            f"episode names {sorted(set(bad))} are empty, hold '/' or repeat; expected one "
+            "distinct HDF5 group name per episode",
+        )
+    return [str(n) for n in recorded]
+
+
+def _split_features(
+    info_path: Path, feats: dict, numeric: list[str], groups: dict
+) -> dict[str, list[tuple[str, int, int]]]:
+    """Numeric feature -> the obs keys it becomes, as ``(key, lo, hi)`` column ranges: a
+    feature that export concatenated (info.json ``egospeedup.groups``: ``[[key, width],
+    ...]``) splits back into its keys, every other one is ``obs/<name>`` whole.
+
+    Raises:
+        InputError: a recorded group whose widths do not add up to the feature's.
+    """
+    out = {}
+    for k in numeric:
+        width = int(np.prod(feats[k].get("shape") or [1]))
+        pieces = groups.get(k)
+        if not pieces:
+            out[k] = [(obs_name(k), 0, width)]
+            continue
+        try:
+            widths = [int(w) for _, w in pieces]
+        except (TypeError, ValueError):
+            raise InputError(
+                info_path, f"egospeedup.groups.{k}", "expected [[key, width], ...]"
+            ) from None
+        if sum(widths) != width:
+            raise InputError(
+                info_path,
+                f"egospeedup.groups.{k}",
+                f"widths {widths} add up to {sum(widths)}; the feature has {width}",
+            )
+        edges = np.cumsum([0, *widths])
+        out[k] = [(str(key), int(edges[i]), int(edges[i + 1])) for i, (key, _) in enumerate(pieces)]
+    return out
+
+
+def _sub_feature(feature: dict, lo: int, hi: int) -> dict:
+    """The feature record of columns ``lo:hi`` of a (concatenated) feature."""
+    names = feature.get("names")
+    width = int(np.prod(feature.get("shape") or [1]))
+    sub = names[lo:hi] if isinstance(names, list) and len(names) == width else None
+    if hi - lo == width:
+        return feature
+    return {"dtype": feature.get("dtype", "float32"), "shape": [hi - lo], "names": sub}
 
 
 def _episode_rows(table, ep: Episode, path: Path) -> np.ndarray:
@@ -395,53 +510,6 @@ def _camera_frames(root: Path, info: dict, ep: Episode, key: str, table) -> np.n
 
 
 # ----------------------------------------------------------------------------- writing
-def resample_positions(tempo: np.ndarray) -> np.ndarray:
-    """Source positions of the resampled frames: ``s_0 = 0``, ``s_{k+1} = s_k + v(s_k)``
-    while ``s <= T - 1``, with ``v(s)`` the tempo of the window at ``floor(s)``: the
-    timeline a policy trained on the retimed chunks executes (as ``eval --replay``).
-
-    Args:
-        tempo: (T,) per-step tempo of one episode.
-
-    Returns:
-        (K,) float64 positions, K >= 1.
-    """
-    v = np.asarray(tempo, dtype=np.float64)
-    T = len(v)
-    out, s = [], 0.0
-    while s <= T - 1 + 1e-9:
-        out.append(s)
-        s += float(v[min(int(np.floor(s + 1e-9)), T - 1)])
-    return np.asarray(out)
-
-
-def resampled_actions(actions: np.ndarray, tempo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """An exported episode's frames: the source positions ``s_k``
-    (:func:`resample_positions`) and the action of each, ``a(s_k + v(s_k) - 1)``, the
-    first entry of the retimed chunk at ``s_k``.
-
-    Args:
-        actions: (T, A) the episode's actions.
-        tempo: (T,) its per-step tempo.
-
-    Returns:
-        ``(s, actions)``: (K,) float64 positions and (K, A) float32 actions.
-    """
-    v = np.asarray(tempo, dtype=np.float64)
-    s = resample_positions(v)
-    vs = v[np.minimum(np.floor(s + 1e-9).astype(int), len(v) - 1)]
-    return s, _at(np.asarray(actions, dtype=np.float64), s + vs - 1.0).astype(np.float32)
-
-
-def _at(values: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Linear interpolation of (T, ...) values at positions s (clamped to the end)."""
-    from egospeedup.retime import interpolate_actions
-
-    flat = values.reshape(len(values), -1)
-    out, _ = interpolate_actions(flat, s)
-    return out.reshape(len(s), *values.shape[1:])
-
-
 @dataclass(frozen=True)
 class ExportSummary:
     path: Path
@@ -497,38 +565,65 @@ def export_lerobot(
     task: str | None = None,
     state: tuple[str, ...] = (),
     env_state: tuple[str, ...] = (),
+    robot_type: str | None = None,
+    fps: float | None = None,
     progress: bool = False,
 ) -> ExportSummary:
     """A retimed robot file -> a LeRobot v3.0 dataset resampled in time by its tempo.
 
-    Frame k of an episode sits at source position ``s_k`` (:func:`resample_positions`):
-    observations are interpolated there (cameras: nearest frame), the action is
-    ``a(s_k + v(s_k) - 1)``, the first entry of the retimed chunk at ``s_k``. A stock
-    policy trained on it at the original fps executes the human-informed tempo.
+    Frame k of an episode sits at the instant ``s_k`` of the walk ``retime --resample``
+    takes too (:func:`egospeedup.resample.resample_episode`, one end-of-episode rule):
+    observations are interpolated there (integer ones, cameras included: the recorded
+    step ``floor(s_k)``), the action is ``a(s_k + v(s_k) - 1)``, the first entry of the
+    retimed chunk at ``s_k``. A stock policy trained on it at the original fps executes
+    the human-informed tempo. A file retimed with ``--factor 1`` exports unchanged.
 
     Each numeric ``obs/<key>`` becomes ``observation.<key>``, except the keys in ``state``
     and ``env_state``, concatenated in the given order into :data:`STATE` and
     :data:`ENV_STATE` (their ``names`` concatenated alike), the two inputs LeRobot's stock
-    policies read.
+    policies read. What ``import-lerobot`` needs to give the file back is recorded: each
+    episode's name and phase boundaries (in frames) in its row, the phase names, the
+    concatenated keys and their widths and the source's ``env_args`` in info.json
+    ``egospeedup``.
+
+    Args:
+        robot_type: info.json ``robot_type``; None: the one an imported file recorded,
+            ``ur5e`` for this tool's own simulation, else null (never a robot it is not).
+        fps: the rate for a file that records none (its ``/data`` ``fps``).
 
     Raises:
         InputError: a file without per-step ``tempo`` (not retimed) or bad episodes.
-        UsageError: the output exists, or ``state`` / ``env_state`` name a key that is not
-            a numeric observation, name one twice, or would replace a feature of that name.
+        UsageError: the output exists, no rate is known, ``fps`` disagrees with the
+            file's, ``state`` / ``env_state`` name a key that is not a numeric
+            observation, name one twice, or would replace a feature of that name, or a
+            phase would have no frame.
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     from egospeedup.display import progress_bar
     from egospeedup.episodes import open_robot_file, read_actions, read_robot_index
+    from egospeedup.resample import resample_episode, resample_rows, resampled_actions
 
     retimed, out = Path(retimed), Path(out_dir)
     if out.exists():
         raise UsageError(f"{out} already exists; choose another output folder or remove it")
     index = read_robot_index(retimed, None, require_boundaries=False)
+    if fps is not None and not (np.isfinite(fps) and fps > 0):
+        raise UsageError(f"--fps must be a positive number of Hz, got {fps}")
+    if fps is not None and index.fps is not None and fps != index.fps:
+        raise UsageError(
+            f"--fps {fps:g} but {retimed} records fps {index.fps:g} (/data attribute); "
+            "leave --fps out"
+        )
+    fps = index.fps if index.fps is not None else fps
+    if fps is None:
+        raise UsageError(
+            f"{retimed} records no fps (/data attribute); pass --fps, the rate its steps "
+            "were recorded at"
+        )
     with open_robot_file(retimed) as f:
         d = f["data"]
-        fps = float(d.attrs.get("fps", 10.0))
         meta = json.loads(d.attrs["lerobot_features"]) if "lerobot_features" in d.attrs else None
         src_feats = (meta or {}).get("features", {})
         inv = {v: k for k, v in (meta or {}).get("map", {}).items()}
@@ -537,7 +632,8 @@ def export_lerobot(
             raise InputError(
                 retimed,
                 f"episode {index.names[0]!r}",
-                "has no 'tempo'; export needs a retimed file (egospeedup retime)",
+                "has no 'tempo'; export needs a retimed file: egospeedup retime FILE --tempo "
+                "TEMPO.csv (or --factor F; --factor 1 keeps the recorded tempo) -o RETIMED.h5",
             )
         obs_keys = sorted(first["obs"]) if "obs" in first else []
         cams = [
@@ -566,19 +662,20 @@ def export_lerobot(
             with progress_bar(len(index.episodes), "export", "ep", progress) as bar:
                 for e, ep in enumerate(index.episodes):
                     g = d[ep.name]
-                    v = g["tempo"][()]
-                    s, act = resampled_actions(read_actions(f, retimed, ep.name), v)
+                    v = np.asarray(g["tempo"][()], dtype=np.float64)
+                    s, b = resample_episode(f"{retimed}: episode {ep.name!r}", v, ep.boundaries)
+                    a = np.asarray(read_actions(f, retimed, ep.name), np.float64)
+                    act = resampled_actions(a, v, s).astype(np.float32)
                     K = len(s)
                     ep_cols = {"action": act}
                     for name, keys in groups.items():
                         parts = [
-                            _at(np.asarray(g["obs"][k][()], np.float64), s).reshape(K, -1)
+                            resample_rows(np.asarray(g["obs"][k][()], np.float64), s).reshape(K, -1)
                             for k in keys
                         ]
                         ep_cols[name] = np.concatenate(parts, axis=1).astype(np.float32)
                     for k in cams:
-                        near = np.minimum(np.rint(s).astype(int), len(v) - 1)
-                        cam_frames[k].append(np.asarray(g["obs"][k][()])[near])
+                        cam_frames[k].append(resample_rows(np.asarray(g["obs"][k][()]), s))
                     for name, arr in ep_cols.items():
                         columns[name] += [row.reshape(-1).tolist() for row in arr]
                         stats_acc.setdefault(name, []).append(arr.reshape(K, -1))
@@ -597,8 +694,9 @@ def export_lerobot(
                         "data/file_index": 0,
                         "meta/episodes/chunk_index": 0,
                         "meta/episodes/file_index": 0,
-                        "egospeedup/source_episode": ep.name,
+                        SOURCE_EPISODE: ep.name,
                         "egospeedup/source_length": len(v),
+                        PHASE_BOUNDARIES: None if b is None else [int(x) for x in b],
                     }
                     for k in cams:
                         row |= {
@@ -676,9 +774,7 @@ def export_lerobot(
             (tmp / "meta" / "stats.json").write_text(json.dumps(stats, indent=2) + "\n")
             info = {
                 "codebase_version": "v3.0",
-                "robot_type": (
-                    json.loads(d.attrs.get("lerobot_source", "{}")).get("robot_type") or "ur5e"
-                ),
+                "robot_type": robot_type or _recorded_robot(d.attrs),
                 "total_episodes": len(index.episodes),
                 "total_frames": frames_all,
                 "total_tasks": 1,
@@ -693,7 +789,15 @@ def export_lerobot(
                 "egospeedup": {
                     "source": str(retimed),
                     "retime_method": str(d.attrs.get("retime_method", "")),
-                    "resampling": "s_{k+1} = s_k + v(s_k); obs at s_k, action a(s_k + v(s_k) - 1)",
+                    "resampling": "s_{k+1} = s_k + v(s_k), T - 1 kept; obs at s_k, action "
+                    "a(s_k + v(s_k) - 1)",
+                    "phase_names": list(index.phase_names) if index.phase_names else None,
+                    "groups": {
+                        name: [[k, int(first["obs"][k][0].size)] for k in keys]
+                        for name, keys in groups.items()
+                        if name in (STATE, ENV_STATE)
+                    },
+                    "env_args": _json_attr(d.attrs, "env_args"),
                 },
             }
             (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=4) + "\n")
@@ -709,6 +813,29 @@ def export_lerobot(
         sum(e.length for e in index.episodes),
         [fname[k] for k in cams],
     )
+
+
+def _json_attr(attrs, key: str):
+    """A JSON attribute, parsed (None where absent or not JSON)."""
+    raw = attrs.get(key)
+    if raw is None:
+        return None
+    try:
+        return json.loads(raw.decode() if isinstance(raw, bytes) else str(raw))
+    except ValueError:
+        return None
+
+
+def _recorded_robot(attrs) -> str | None:
+    """The robot type a file records: the one an imported file's LeRobot source named,
+    ``ur5e`` for this tool's simulation, else None."""
+    source = _json_attr(attrs, "lerobot_source") or {}
+    if source.get("robot_type"):
+        return str(source["robot_type"])
+    env = _json_attr(attrs, "env_args") or {}
+    from egospeedup.episodes import SIM_ENV_TYPE
+
+    return "ur5e" if isinstance(env, dict) and env.get("type") == SIM_ENV_TYPE else None
 
 
 def _stats(x: np.ndarray) -> dict[str, list]:

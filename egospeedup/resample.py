@@ -51,8 +51,10 @@ def resample_instants(tempo: ArrayLike) -> NDArray[np.float64]:
     of an episode with per-step tempo ``tempo`` (T,), every v >= 1 (a tempo below 1
     would repeat recorded steps; it is refused by the callers).
 
-    The last instant is the last ``s_k <= T - 1``; T - 1 itself is appended when the
-    walk stops short of it by more than half a step, so the episode's end is kept.
+    The end-of-episode rule (one, for ``retime --resample`` and ``export-lerobot``): the
+    last instant is the last ``s_k <= T - 1``; T - 1 itself is appended when the walk
+    stops short of it by more than half a step, so each episode ends where its recording
+    ends (at T = 10, v = 2: 0, 2, 4, 6, 8, 9).
     """
     v = np.asarray(tempo, dtype=np.float64)
     T = len(v)
@@ -66,6 +68,50 @@ def resample_instants(tempo: ArrayLike) -> NDArray[np.float64]:
     if T - 1 - out[-1] > 0.5:
         out.append(float(T - 1))
     return np.asarray(out, dtype=np.float64)
+
+
+def resampled_actions(actions: ArrayLike, tempo: ArrayLike, s: ArrayLike) -> NDArray:
+    """The action at each instant: ``a(s_k + v(s_k) - 1)`` (Eq. 2 at j = 0, the first
+    entry of the retimed chunk at ``s_k``), linear between recorded steps, clamped to the
+    last action.
+
+    Args:
+        actions: (T, A) the episode's actions.
+        tempo: (T,) its per-step tempo v.
+        s: (K,) instants from :func:`resample_instants`.
+
+    Returns:
+        (K, A) actions, the dtype of ``actions``.
+    """
+    a = np.asarray(actions)
+    v = np.asarray(tempo, dtype=np.float64)
+    s = np.asarray(s, dtype=np.float64)
+    nxt = s + v[np.minimum(np.floor(s).astype(np.int64), len(v) - 1)] - 1.0
+    out, _ = interpolate_actions(a, nxt[:, None])
+    return out[:, 0]
+
+
+def resample_episode(
+    where: str, tempo: ArrayLike, boundaries: ArrayLike | None
+) -> tuple[NDArray[np.float64], NDArray[np.int64] | None]:
+    """One episode's instants (:func:`resample_instants`) and its phase boundaries at
+    them (:func:`resample_boundaries`; None without boundaries): the walk that
+    ``retime --resample`` and ``export-lerobot`` share.
+
+    Raises:
+        UsageError: a phase that would have no instant (``where`` names the episode).
+    """
+    s = resample_instants(tempo)
+    if boundaries is None:
+        return s, None
+    b = resample_boundaries(boundaries, s)
+    if np.any(np.diff(b) < 1):
+        raise UsageError(
+            f"{where}: resampled at its tempo a phase would have no step (boundaries "
+            f"{list(map(int, np.asarray(boundaries)))} -> {list(map(int, b))}); lower the "
+            "tempo or do not resample"
+        )
+    return s, b
 
 
 def resample_rows(x: ArrayLike, s: ArrayLike) -> NDArray:
@@ -138,14 +184,7 @@ def resample_file(
                 v = ramped_step_tempo(ep.boundaries, phase_tempo[ep.name], ramp)
             else:
                 v = np.full(ep.length, float(factor))
-            s = resample_instants(v)
-            b = resample_boundaries(ep.boundaries, s) if ep.boundaries is not None else None
-            if b is not None and np.any(np.diff(b) < 1):
-                raise UsageError(
-                    f"{robot_path}: episode {ep.name!r}: resampled at its tempo a phase would "
-                    f"have no step (boundaries {list(map(int, ep.boundaries))} -> "
-                    f"{list(map(int, b))}); lower the tempo or do not resample"
-                )
+            s, b = resample_episode(f"{robot_path}: episode {ep.name!r}", v, ep.boundaries)
             plan[ep.name] = (v, s, b)
     config = {
         "method": "resample",
@@ -178,9 +217,7 @@ def resample_file(
                 g.attrs[k] = val
             actions = read_actions(fin, robot_path, name)
             T = len(actions)
-            nxt = s + v[np.minimum(np.floor(s).astype(np.int64), T - 1)] - 1.0
-            acts, _ = interpolate_actions(actions, nxt[:, None])
-            g.create_dataset("actions", data=acts[:, 0])
+            g.create_dataset("actions", data=resampled_actions(actions, v, s))
             K = len(s)
             obs = g.create_group("obs")
             nobs = g.create_group("next_obs")

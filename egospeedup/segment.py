@@ -258,7 +258,8 @@ def table_phase_names(
     if len(names) != 4 or len(set(names)) != 4 or not all(names):
         raise UsageError(
             f"--phase-names {','.join(names)!r}: expected four distinct names (approach, "
-            "grasp, manipulation and release phases)"
+            "grasp, manipulation and release phases); another schema is declared with "
+            "--schema, e.g. reach,move:close,release:open"
         )
     from egospeedup.episodes import decode_names
 
@@ -273,6 +274,25 @@ def table_phase_names(
     return names
 
 
+def _schema_names(robot_path: str | Path, schema) -> tuple[str, ...]:
+    """A schema's names, which must be the robot file's own where it records some.
+
+    Raises:
+        UsageError: names (or an order) other than the file's ``phase_names``.
+    """
+    from egospeedup.episodes import decode_names
+
+    with open_robot_file(Path(robot_path)) as f:
+        attrs = f["data"].attrs
+        own = decode_names(attrs["phase_names"]) if "phase_names" in attrs else None
+    if own and tuple(own) != tuple(schema.names):
+        raise UsageError(
+            f"--schema names {','.join(schema.names)}: {robot_path} names its phases "
+            f"{','.join(own)} (its schema); give those, in that order"
+        )
+    return tuple(schema.names)
+
+
 def segment_to_csv(
     robot_path: str | Path,
     out_path: str | Path,
@@ -280,13 +300,105 @@ def segment_to_csv(
     **kwargs,
 ) -> tuple[dict[str, np.ndarray], str, tuple[str, ...]]:
     """Segment a robot file and write the phase table CSV; its phase names are
-    ``phase_names`` where given, else the file's schema (:func:`table_phase_names`).
-    Returns the boundaries, what the onset was read from, and the names written."""
+    ``phase_names`` where given, else the file's schema (:func:`table_phase_names`); with
+    ``schema=`` (a :class:`~egospeedup.execution.phases.PhaseSchema`), its phases and
+    events (:func:`segment_schema_file`). Returns the boundaries, what the onset was read
+    from, and the names written."""
     check_output_path(out_path, [robot_path])
+    schema = kwargs.pop("schema", None)
+    if schema is not None:
+        names = _schema_names(robot_path, schema)
+        kwargs.pop("tolerance", None)
+        kwargs.pop("onset", None)
+        boundaries, desc = segment_schema_file(robot_path, schema, **kwargs)
+        write_phase_table(out_path, boundaries, names)
+        return boundaries, desc, names
     names = table_phase_names(robot_path, phase_names)
     boundaries, desc = segment_file(robot_path, **kwargs)
     write_phase_table(out_path, boundaries, names)
     return boundaries, desc, names
+
+
+def segment_schema_file(
+    robot_path: str | Path,
+    schema,
+    *,
+    object_key: str | None = None,
+    threshold: float = GRIP_THRESHOLD,
+    gripper: str | None = None,
+) -> tuple[dict[str, np.ndarray], str]:
+    """Boundaries of every episode under a declared phase schema (any number of phases,
+    each with its start event: :class:`egospeedup.execution.phases.PhaseSchema`), and a
+    line saying which signals were used.
+
+    Each episode is fed step by step to the execution library's
+    :class:`~egospeedup.execution.phases.PhaseTracker` (``observe(obs[t])``, then
+    ``executed(action[t])``), the online rule a trial runs; phase ``p`` starts at the
+    first step whose phase is ``p`` or later. Under the paper's schema
+    (``approach,grasp:close,manipulate:motion,release:open``) this gives the boundaries
+    :func:`segment_file` does with ``--onset object``.
+
+    Raises:
+        UsageError: a schema with an ``external`` event (no signal in the file shows it).
+        InputError: a missing observation, or an episode in which some phase never
+            starts (named, with the phase and its event).
+    """
+    from egospeedup.execution.phases import PhaseTracker
+
+    robot_path = Path(robot_path)
+    external = [n for n, e in zip(schema.names, schema.starts) if e == "external"]
+    if external:
+        raise UsageError(
+            f"--schema: phase {external[0]!r} starts on an external event, which no recorded "
+            "signal shows; segment supports close, motion and open (write such boundaries "
+            "by hand and pass them with --robot-phases)"
+        )
+    out: dict[str, np.ndarray] = {}
+    with open_robot_file(robot_path) as f:
+        data = f["data"]
+        names = episode_names(data)
+        if not names:
+            raise InputError(robot_path, "/data", "holds no episodes")
+        plan = plan_segmentation(
+            robot_path,
+            data,
+            names[0],
+            object_key=object_key,
+            gripper=gripper,
+            onset="object" if schema.needs_objects else "auto",
+        )
+        key = plan.key if schema.needs_objects else None
+        for name in names:
+            actions = read_actions(f, robot_path, name)
+            obs = data[name].get("obs")
+            if key is not None and (obs is None or key not in obs):
+                raise InputError(robot_path, f"episode {name!r}", f"has no obs/{key}")
+            values = obs[key][()] if key is not None else None
+            tracker = PhaseTracker(schema, key, threshold)
+            phase = np.empty(len(actions), dtype=np.int64)
+            for t in range(len(actions)):
+                if key is not None:
+                    try:
+                        tracker.observe({key: values[t]})
+                    except SegmentationError as exc:
+                        raise InputError(robot_path, f"episode {name!r}", str(exc)) from None
+                phase[t] = tracker.executed(actions[t, plan.grip_index])
+            b = [0] + [int(np.searchsorted(phase, p, side="left")) for p in range(1, len(schema))]
+            b.append(len(actions))
+            for p in range(1, len(schema)):
+                if b[p] >= len(actions) or b[p] <= b[p - 1]:
+                    raise InputError(
+                        robot_path,
+                        f"episode {name!r}",
+                        f"cannot segment: phase {schema.names[p]!r} "
+                        f"({schema.starts[p]}) never starts after {schema.names[p - 1]!r}",
+                    )
+            out[name] = np.asarray(b, dtype=np.int64)
+        g = f"action {plan.grip_index}"
+        desc = f"phases {schema.describe()}: gripper events from {g}" + (
+            f", object motion in obs/{key}" if key else ""
+        )
+    return out, desc
 
 
 DEGENERATE_STEPS = 2

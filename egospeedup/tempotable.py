@@ -46,7 +46,6 @@ TEMPO_COLUMNS: tuple[str, ...] = (
     "ratio_max",
     "n_refs",
 )
-DEFAULT_HUMAN_FPS = 20.0
 
 
 class Agg(str, Enum):
@@ -83,9 +82,13 @@ class TempoConfig:
     seed: int = 0
     """Seed of the reference draw."""
     time_base: str = "steps"
-    """steps (paper) or seconds (ratios scaled by human_fps / robot fps)."""
-    human_fps: float = DEFAULT_HUMAN_FPS
-    """Human recording rate in Hz, used with time_base=seconds."""
+    """steps (paper) or seconds (ratios scaled by human_fps / robot_fps)."""
+    human_fps: float | None = None
+    """Human recording rate in Hz: needed with time_base=seconds (never guessed); in step
+    mode only compared with the robot's, to warn when they differ."""
+    robot_fps: float | None = None
+    """Robot recording rate in Hz where the robot file records none (its ``/data``
+    ``fps``); a rate the file records takes precedence only when this is None."""
     share: str = "episode"
     """episode (paper: each episode's own v̂) or phase (every episode the mean over
     episodes of v̂ per phase, :func:`egospeedup.tempo.shared_tempo`); the ratio columns
@@ -111,6 +114,8 @@ class TempoResult:
     refs: list[str]
     config: TempoConfig
     provenance: dict = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    """What the caller should hear (e.g. step mode over rates that differ)."""
 
     @property
     def num_phases(self) -> int:
@@ -132,8 +137,9 @@ def estimate_tempo(
         InputError: invalid files or a phase schema that differs between them.
         UsageError: more references requested than the human table holds.
     """
-    if not (math.isfinite(config.human_fps) and config.human_fps > 0):
-        raise UsageError(f"--human-fps must be a positive number, got {config.human_fps}")
+    for opt, rate in (("--human-fps", config.human_fps), ("--robot-fps", config.robot_fps)):
+        if rate is not None and not (math.isfinite(rate) and rate > 0):
+            raise UsageError(f"{opt} must be a positive number of Hz, got {rate}")
     if config.agg not in eq.AGGREGATES:
         raise UsageError(
             f"unknown aggregate {config.agg!r}; expected one of {', '.join(eq.AGGREGATES)}"
@@ -155,7 +161,18 @@ def estimate_tempo(
         pick = np.sort(rng.choice(len(refs), size=config.refs, replace=False))
         refs = [refs[i] for i in pick]
 
-    scale = config.human_fps / index.fps if config.time_base == TimeBase.seconds.value else 1.0
+    robot_fps, human_fps = _rates(config, index)
+    warnings = []
+    if config.time_base == TimeBase.seconds.value:
+        scale = human_fps / robot_fps
+    else:
+        scale = 1.0
+        if robot_fps is not None and human_fps is not None and robot_fps != human_fps:
+            warnings.append(
+                f"warning: the robot records at {robot_fps:g} Hz and the human at "
+                f"{human_fps:g} Hz, but --time-base steps compares recorded steps; add "
+                "--time-base seconds to compare wall-clock time"
+            )
     bounds = [e.boundaries for e in index.episodes]
     lr = eq.phase_lengths(np.stack(bounds))  # (E, P)
     lh = human.lengths(refs)  # (M, P)
@@ -183,7 +200,8 @@ def estimate_tempo(
         "tempo",
         {
             **asdict(config),
-            "robot_fps": index.fps,
+            "robot_fps": robot_fps,
+            "human_fps": human_fps,
             "time_scale": scale,
             "references": refs,
             "task": index.env_name,
@@ -211,7 +229,36 @@ def estimate_tempo(
         refs=refs,
         config=config,
         provenance=provenance,
+        warnings=warnings,
     )
+
+
+def _rates(config: TempoConfig, index: RobotIndex) -> tuple[float | None, float | None]:
+    """(robot, human) rates in Hz: the robot's from ``config.robot_fps``, else the file's
+    ``/data`` ``fps``; the human's from ``config.human_fps``.
+
+    Raises:
+        UsageError: time_base=seconds and a rate is unknown (naming the option that
+            supplies it), or ``robot_fps`` given against a file that records another.
+    """
+    robot = config.robot_fps if config.robot_fps is not None else index.fps
+    if config.robot_fps is not None and index.fps is not None and index.fps != config.robot_fps:
+        raise UsageError(
+            f"--robot-fps {config.robot_fps:g} but {index.path} records fps {index.fps:g} "
+            "(/data attribute); leave --robot-fps out"
+        )
+    if config.time_base == TimeBase.seconds.value:
+        if robot is None:
+            raise UsageError(
+                f"--time-base seconds needs the robot rate: {index.path} records no fps "
+                "(/data attribute); pass --robot-fps"
+            )
+        if config.human_fps is None:
+            raise UsageError(
+                "--time-base seconds needs the human rate: the phase table records none "
+                "(no segment-human sidecar); pass --human-fps"
+            )
+    return robot, config.human_fps
 
 
 def write_tempo_table(path: str | Path, result: TempoResult) -> Path:

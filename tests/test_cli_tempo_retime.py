@@ -64,7 +64,17 @@ def test_tempo_options_median_global_seconds_refs(tmp_path, robot_file, human_fi
         float(r["tempo"]) == pytest.approx(expect, abs=1e-6) for r in rows if r["demo"] == "demo_0"
     )
     # seconds: ratios scaled by 20 / 10
-    cli("tempo", robot_file, human_file, "-o", tmp_path / "s.csv", "--time-base", "seconds")
+    cli(
+        "tempo",
+        robot_file,
+        human_file,
+        "-o",
+        tmp_path / "s.csv",
+        "--time-base",
+        "seconds",
+        "--human-fps",
+        20,
+    )
     cli("tempo", robot_file, human_file, "-o", tmp_path / "m.csv")
     s, m = read_tempo_csv(tmp_path / "s.csv"), read_tempo_csv(tmp_path / "m.csv")
     for a, b in zip(s, m):

@@ -18,7 +18,7 @@ def test_natural_episode_order_and_defaults(tmp_path):
     }
     idx = read_robot_index(tiny_robot(tmp_path / "r.h5", eps))
     assert idx.names == ["demo_1", "demo_2", "demo_10"]
-    assert idx.fps == 10.0 and idx.num_phases == 2 and idx.phase_names is None
+    assert idx.fps is None and idx.num_phases == 2 and idx.phase_names is None  # no rate: none
 
 
 @pytest.mark.parametrize(

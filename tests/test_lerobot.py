@@ -11,7 +11,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from egospeedup.lerobot import _encode_video, resample_positions
+from egospeedup.lerobot import _encode_video
+from egospeedup.resample import resample_instants
 
 LENGTHS = (12, 9, 15)
 FEATURES = {
@@ -206,11 +207,52 @@ def test_missing_videos_and_bad_datasets(tmp_path, cli):
     assert rc == 2 and "already exists" in err
 
 
-def test_resample_positions():
-    np.testing.assert_array_equal(resample_positions(np.ones(4)), [0, 1, 2, 3])
-    np.testing.assert_array_equal(resample_positions(np.full(7, 2.0)), [0, 2, 4, 6])
-    # tempo 3 over steps 0..2, then 1: 0 -> 3 -> 4 -> 5
-    np.testing.assert_array_equal(resample_positions(np.array([3, 3, 3, 1, 1, 1.0])), [0, 3, 4, 5])
+USER_PHASES = ("reach", "move", "release")
+
+
+def _user_file(path: Path, lengths=(10, 10, 10), fps: float | None = 15.0) -> Path:
+    """A robot file of a user's own shape: 10-D actions, observation keys of its own
+    (arm_q 7-D, hand 3-D, cube 7-D, a uint8 flag), its own episode names, three named
+    phases, 15 fps."""
+    rng = np.random.default_rng(7)
+    with h5py.File(path, "w") as f:
+        d = f.create_group("data")
+        if fps is not None:
+            d.attrs["fps"] = fps
+        d.attrs["phase_names"] = np.array(USER_PHASES, dtype=h5py.string_dtype())
+        for i, T in enumerate(lengths):
+            g = d.create_group(f"take_{3 * i + 1:02d}")
+            g.create_dataset("actions", data=rng.normal(size=(T, 10)).astype(np.float32))
+            for key, dim in (("arm_q", 7), ("hand", 3), ("cube", 7)):
+                g.create_dataset(f"obs/{key}", data=rng.normal(size=(T, dim)).astype(np.float32))
+            g.create_dataset("obs/contact", data=(rng.random((T, 1)) > 0.5).astype(np.uint8))
+            g.attrs["phase_boundaries"] = np.array([0, T // 3, (2 * T) // 3, T])
+    return path
+
+
+def test_export_and_resample_take_one_walk(tmp_path, cli):
+    """export-lerobot and retime --resample sample an episode at the same instants (one
+    end-of-episode rule: T - 1 kept), with the same actions and observations."""
+    robot = _user_file(tmp_path / "r.h5")
+    np.testing.assert_array_equal(resample_instants(np.full(10, 2.0)), [0, 2, 4, 6, 8, 9])
+    assert cli("retime", robot, "--factor", 2, "-o", tmp_path / "g.h5", "-H", 4)[0] == 0
+    assert cli("retime", robot, "--factor", 2, "--resample", "-o", tmp_path / "s.h5")[0] == 0
+    assert cli("export-lerobot", tmp_path / "g.h5", "-o", tmp_path / "ds")[0] == 0
+    assert cli("import-lerobot", tmp_path / "ds", "-o", tmp_path / "back.h5")[0] == 0
+    with h5py.File(tmp_path / "s.h5") as a, h5py.File(tmp_path / "back.h5") as b:
+        for name in a["data"]:
+            ga, gb = a["data"][name], b["data"][name]
+            np.testing.assert_array_equal(ga["source_step"][()], [0, 2, 4, 6, 8, 9])
+            np.testing.assert_allclose(gb["actions"][()], ga["actions"][()], rtol=1e-6)
+            for k in ga["obs"]:
+                np.testing.assert_allclose(
+                    np.asarray(gb["obs"][k][()], np.float64),
+                    np.asarray(ga["obs"][k][()], np.float64),
+                    rtol=1e-6,
+                )
+            np.testing.assert_array_equal(
+                gb.attrs["phase_boundaries"], ga.attrs["phase_boundaries"]
+            )
 
 
 def test_round_trip_import_retime_export_import(tmp_path, cli):
@@ -220,7 +262,8 @@ def test_round_trip_import_retime_export_import(tmp_path, cli):
     assert rc == 0, err
     rc, out, err = cli("export-lerobot", tmp_path / "g.h5", "-o", tmp_path / "fast")
     assert rc == 0, err
-    assert f"3 episodes, {sum((T + 1) // 2 for T in LENGTHS)} frames (from {sum(LENGTHS)})" in out
+    frames = sum(len(resample_instants(np.full(T, 2.0))) for T in LENGTHS)
+    assert f"3 episodes, {frames} frames (from {sum(LENGTHS)})" in out
     info = json.loads((tmp_path / "fast/meta/info.json").read_text())
     assert info["codebase_version"] == "v3.0" and info["total_episodes"] == 3
     assert info["features"]["action"]["names"][-1] == "gripper.pos"
@@ -234,7 +277,7 @@ def test_round_trip_import_retime_export_import(tmp_path, cli):
         for ep, T in enumerate(LENGTHS):
             s, a = _frames(ep, T)
             g = f[f"data/demo_{ep}"]
-            k = np.arange(0, T, 2)  # frames at source steps 0, 2, 4, ...
+            k = resample_instants(np.full(T, 2.0)).astype(int)  # 0, 2, 4, ... (T - 1 kept)
             np.testing.assert_allclose(g["obs/state"][()], s[k])
             np.testing.assert_allclose(
                 g["actions"][()], a[np.minimum(k + 1, T - 1)]
@@ -244,6 +287,7 @@ def test_round_trip_import_retime_export_import(tmp_path, cli):
     assert rc == 2 and "already exists" in err
     rc, _, err = cli("export-lerobot", tmp_path / "r.h5", "-o", tmp_path / "y")
     assert rc == 1 and "needs a retimed file" in err and not (tmp_path / "y").exists()
+    assert "--factor 1 keeps the recorded tempo" in err
 
 
 def test_a_one_value_feature_is_a_scalar_column(tmp_path, cli):
@@ -299,3 +343,90 @@ def test_export_groups_observations_into_lerobots_standard_inputs(tmp_path, cli)
         rc, _, err = cli("export-lerobot", tmp_path / "g.h5", "-o", out, *opts)
         assert rc == 2 and msg in err and len(err.strip().splitlines()) == 1, err
         assert not out.exists()
+
+
+def test_round_trip_keeps_a_users_file(tmp_path, cli):
+    """retime --factor 1 -> export-lerobot -> import-lerobot gives the user's file back:
+    episode names, phase boundaries and names, the --state/--env-state keys split back,
+    actions and observations bit for bit, the rate and the robot type the user gave; and
+    `tempo` runs on the imported file."""
+    from egospeedup.synthetic import make_human_table
+
+    robot = _user_file(tmp_path / "r.h5", lengths=(14, 11, 17))
+    assert cli("retime", robot, "--factor", 1, "-o", tmp_path / "one.h5", "-H", 4)[0] == 0
+    rc, _, err = cli(
+        "export-lerobot",
+        tmp_path / "one.h5",
+        "-o",
+        tmp_path / "ds",
+        "--state",
+        "arm_q,hand",
+        "--env-state",
+        "cube",
+        "--robot-type",
+        "franka_fr3",
+    )
+    assert rc == 0, err
+    info = json.loads((tmp_path / "ds/meta/info.json").read_text())
+    assert info["robot_type"] == "franka_fr3" and info["fps"] == 15
+    assert info["features"]["observation.state"]["shape"] == [10]
+    rc, _, err = cli("import-lerobot", tmp_path / "ds", "-o", tmp_path / "back.h5")
+    assert rc == 0, err
+    with h5py.File(robot) as a, h5py.File(tmp_path / "back.h5") as b:
+        assert list(b["data"]) == list(a["data"])  # take_01, take_04, take_07
+        assert (
+            tuple(x.decode() if isinstance(x, bytes) else x for x in b["data"].attrs["phase_names"])
+            == USER_PHASES
+        )
+        assert b["data"].attrs["fps"] == 15.0
+        src = json.loads(b["data"].attrs["lerobot_source"])
+        assert src["robot_type"] == "franka_fr3"
+        for name in a["data"]:
+            ga, gb = a["data"][name], b["data"][name]
+            np.testing.assert_array_equal(gb["actions"][()], ga["actions"][()])
+            for k in ("arm_q", "hand", "cube"):
+                np.testing.assert_array_equal(gb["obs"][k][()], ga["obs"][k][()])
+            np.testing.assert_array_equal(gb["obs"]["contact"][()], ga["obs"]["contact"][()])
+            np.testing.assert_array_equal(
+                gb.attrs["phase_boundaries"], ga.attrs["phase_boundaries"]
+            )
+    human = make_human_table(
+        tmp_path / "h.csv", demos=3, seed=1, phase_means=(3, 3, 3), phase_names=USER_PHASES
+    )
+    rc, _, err = cli("tempo", tmp_path / "back.h5", human, "-o", tmp_path / "t.csv")
+    assert rc == 0, err
+    # exported again without --state: the split keys are features of their own, names kept
+    rc, _, err = cli("retime", tmp_path / "back.h5", "--factor", 1, "-o", tmp_path / "b1.h5")
+    assert rc == 0, err
+    assert cli("export-lerobot", tmp_path / "b1.h5", "-o", tmp_path / "ds2")[0] == 0
+    info2 = json.loads((tmp_path / "ds2/meta/info.json").read_text())
+    assert (
+        info2["features"]["observation.arm_q"]["names"]
+        == (info["features"]["observation.state"]["names"][:7])
+    )
+    assert info2["robot_type"] == "franka_fr3"
+
+
+def test_export_needs_a_rate_and_names_no_robot_it_is_not(tmp_path, cli):
+    robot = _user_file(tmp_path / "r.h5", fps=None)
+    assert cli("retime", robot, "--factor", 1, "-o", tmp_path / "one.h5", "-H", 4)[0] == 0
+    rc, _, err = cli("export-lerobot", tmp_path / "one.h5", "-o", tmp_path / "ds")
+    assert rc == 2 and "records no fps" in err and "--fps" in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "ds").exists()
+    rc, _, err = cli("export-lerobot", tmp_path / "one.h5", "-o", tmp_path / "ds", "--fps", 30)
+    assert rc == 0, err
+    info = json.loads((tmp_path / "ds/meta/info.json").read_text())
+    assert info["fps"] == 30 and info["robot_type"] is None
+
+
+def test_import_refuses_recorded_boundaries_that_do_not_fit(tmp_path, cli):
+    robot = _user_file(tmp_path / "r.h5")
+    assert cli("retime", robot, "--factor", 1, "-o", tmp_path / "one.h5", "-H", 4)[0] == 0
+    assert cli("export-lerobot", tmp_path / "one.h5", "-o", tmp_path / "ds")[0] == 0
+    path = next((tmp_path / "ds/meta/episodes").rglob("*.parquet"))
+    rows = pq.read_table(path).to_pylist()
+    rows[1]["egospeedup/phase_boundaries"] = [0, 5, 4, 10]
+    pq.write_table(pa.Table.from_pylist(rows), path)
+    rc, _, err = cli("import-lerobot", tmp_path / "ds", "-o", tmp_path / "back.h5")
+    assert rc == 1 and "episode 1" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "back.h5").exists()

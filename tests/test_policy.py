@@ -193,6 +193,34 @@ def test_loader_rejects_missing_key_directly(tmp_path):
         load_chunk_data(toy_file(tmp_path / "t.h5"), ["nope"])
 
 
+def test_relative_key_any_observation(tmp_path, cli):
+    """--relative-key names the observation the first action dimensions are predicted
+    relative to: any key of the run's, or none; a key it lacks, or one wider than the
+    actions, is refused before training; the default falls back where absent."""
+    from egospeedup.errors import UsageError
+    from egospeedup.policy.train import relative_frame
+
+    keys, dims = ["cube", "arm_q", "hand"], [7, 6, 3]
+    assert relative_frame(keys, dims, 7, "arm_q", required=True) == {
+        "key": "arm_q",
+        "offset": 7,
+        "dims": 6,
+    }
+    assert relative_frame(keys, dims, 7, "none", required=True) is None
+    assert relative_frame(keys, dims, 7, "joint_pos") is None  # the default, absent
+    with pytest.raises(UsageError, match="expected one of cube, arm_q, hand"):
+        relative_frame(keys, dims, 7, "q", required=True)
+    with pytest.raises(UsageError, match="more than the 5 action dimensions"):
+        relative_frame(keys, dims, 5, "cube", required=True)
+    robot = make_robot_file(tmp_path / "r.h5", episodes=3, seed=0)
+    rc, _, err = cli("train", robot, "-o", tmp_path / "run", "--steps", 2, "--relative-key", "q")
+    assert rc == 2 and "--relative-key 'q'" in err and not (tmp_path / "run").exists()
+    rc, _, err = cli("train", robot, "-o", tmp_path / "abs", "--steps", 2, "--relative-key", "none")
+    assert rc == 0, err
+    meta = json.loads((tmp_path / "abs" / "config.json").read_text())
+    assert meta["model"]["relative"] is None and meta["train"]["relative_to"] == "none"
+
+
 def test_joint_noise_keeps_absolute_targets(tmp_path):
     """Noise injection perturbs the observed joints but not the absolute targets."""
     from egospeedup.policy.train import _Tensors, chunk_base, relative_frame

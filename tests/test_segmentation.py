@@ -216,7 +216,43 @@ def test_readme_steps_with_own_phase_names(tmp_path, cli):
     assert rc != 0 and len(err.strip().splitlines()) == 1
     assert "named by" in err and "generic.csv" in err and "has no phase_names" in err
     rc, _, err = cli("segment", robot, "-o", tmp_path / "x.csv", "--phase-names", "a,b,c")
-    assert rc == 2 and "four distinct names" in err
+    assert rc == 2 and "four distinct names" in err and "--schema" in err
+
+
+def test_segment_takes_a_declared_schema(tmp_path, cli):
+    """--schema: any number of phases, each started by its event, through the execution
+    library's tracker; under the paper's four-phase schema it gives segment's own
+    boundaries; a schema it cannot see (external), one against the file's names, or a
+    phase that never starts get one line."""
+    robot = _unnamed_robot(tmp_path / "robot.h5")
+    rc, out, err = cli(
+        "segment", robot, "-o", tmp_path / "p3.csv", "--schema", "reach,hold:close,let_go:open"
+    )
+    assert rc == 0, err
+    t = read_phase_table(tmp_path / "p3.csv")
+    assert t.phase_names == ("reach", "hold", "let_go")
+    np.testing.assert_array_equal(t.boundaries["demo_0"], [0, 5, 15, 20])  # hand-computed
+    four = "approach,grasp:close,manipulate:motion,release:open"
+    assert cli("segment", robot, "-o", tmp_path / "p4.csv", "--schema", four)[0] == 0
+    assert cli("segment", robot, "-o", tmp_path / "d.csv")[0] == 0
+    a, b = read_phase_table(tmp_path / "p4.csv"), read_phase_table(tmp_path / "d.csv")
+    for demo in ("demo_0", "demo_1"):
+        np.testing.assert_array_equal(a.boundaries[demo], b.boundaries[demo])
+    np.testing.assert_array_equal(a.boundaries["demo_0"], [0, 5, 9, 15, 20])
+    for schema, opts, msg in [
+        ("a,b:external", [], "external event"),
+        ("a,b:close,c:open", ["--phase-names", "x,y,z"], "does not apply with --schema"),
+        ("a,b:close,c:open,d:close", [], "phase 'd' (close) never starts"),
+        ("a,b:wave", [], "expected one of close, motion, open, external"),
+    ]:
+        out = tmp_path / "bad.csv"
+        rc, _, err = cli("segment", robot, "-o", out, "--schema", schema, *opts)
+        assert rc != 0 and msg in err and len(err.strip().splitlines()) == 1, err
+        assert not out.exists()
+    with h5py.File(robot, "a") as f:
+        f["data"].attrs["phase_names"] = ["reach", "hold", "let_go"]
+    rc, _, err = cli("segment", robot, "-o", tmp_path / "x.csv", "--schema", "a,b:close,c:open")
+    assert rc == 2 and "names its phases reach,hold,let_go" in err
 
 
 def test_phase_names_other_than_the_files_own_are_refused(tmp_path, cli):

@@ -7,6 +7,7 @@ import pytest
 
 from egospeedup.errors import UsageError
 from egospeedup.sim import constants as C
+from egospeedup.sim import tasks
 from egospeedup.sim.demos import HandEnv, min_jerk, run_human_demo, run_robot_demo
 from egospeedup.sim.env import UR5eEnv
 from egospeedup.sim.ik import TcpIK
@@ -14,7 +15,7 @@ from egospeedup.sim.servo import RATED_JOINT_SPEED
 from egospeedup.sim.tasks import eval_configs, task_class
 from egospeedup.sim.tasks import get as make_task
 
-TASKS = ("block", "rope", "rope_short")
+TASKS = tasks.names()  # every registered task
 
 
 @pytest.fixture(scope="module", params=TASKS)
@@ -382,3 +383,19 @@ def test_rope_study_stiffness_and_paired_counts(tmp_path):
     assert "| chain | 1/3 | 1/3 | 1 of 2 / 1 of 1 | 0.70 / 0.70 |" in table
     assert "| c = 2 cm | 1/3 | 1/3 | 1 of 2 / 1 of 1 |" in table
     assert "| c = 2 cm | 4x | abrupt | 1/2 | 1/1 | +0 |" in rs.paired(back, (1.0, 4.0), ("abrupt",))
+
+
+def test_the_bundled_data_is_what_each_task_declares():
+    """data/<task>/ holds the demonstrations its task declares (``bundled_demos``, which
+    `make data` collects), for every registered task."""
+    from pathlib import Path
+
+    from egospeedup.episodes import read_robot_index
+    from egospeedup.phases import read_phase_table
+
+    root = Path(__file__).resolve().parents[1] / "data"
+    for name in tasks.names():
+        robot, human = task_class(name).bundled_demos
+        index = read_robot_index(root / name / "robot.h5")
+        assert len(index.names) == robot and index.env_name == name
+        assert len(read_phase_table(root / name / "human.csv").demos) == human

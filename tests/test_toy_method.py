@@ -24,7 +24,7 @@ def one_tempo():
     M.register(METHOD)
     yield METHOD
     M.unregister(METHOD.label)
-    M.TARGETS.pop("one_tempo", None)
+    M.unregister_targets("one_tempo")
 
 
 def test_the_registry_refuses_clashes_and_unknown_families(one_tempo):
@@ -35,8 +35,10 @@ def test_the_registry_refuses_clashes_and_unknown_families(one_tempo):
     from egospeedup.errors import UsageError
     from egospeedup.policy.config import TrainConfig
 
-    with pytest.raises(UsageError, match="expected one of chunks, speedaug, autospeed, one_tempo"):
+    with pytest.raises(UsageError, match="expected one of") as exc:
         M.targets_for(TrainConfig(targets="nope"))
+    for family in ("chunks", "speedaug", "autospeed", "one_tempo"):
+        assert family in str(exc.value)
     assert one_tempo.family == "one_tempo" and one_tempo.train == ("--targets", "one_tempo")
     assert one_tempo.tempo_source == "run"
 
@@ -80,3 +82,30 @@ def test_a_ranged_family_named_without_its_range_is_refused(cli, tmp_path):
     )
     assert code == 2 and "give --speed-aug LO:HI instead" in err
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / "r").exists()
+
+
+def test_a_method_registered_at_run_time_reaches_its_group_and_table(one_tempo, tmp_path):
+    """The registry's views (the workflow's groups, the report's tables) are computed
+    from the registry, so a method registered after import is routed to its table."""
+    from egospeedup.eval.report import table_names, write_report
+    from tests.test_report import _eval
+
+    assert one_tempo.label in M.GROUPS["beyond"] and one_tempo.label in M.select(["beyond"])
+    assert one_tempo.label not in M.GROUPS["paper"]
+    assert table_names("beyond")[one_tempo.label] == "One tempo 1.5x"
+    ev = _eval(
+        tmp_path / "b",
+        "block",
+        {
+            "nominal": [(True, 10.0)] * 8,
+            "egospeedup_obs": [(True, 7.0)] * 8,
+            one_tempo.label: [(True, 6.0)] * 6 + [(False, None)] * 2,
+        },
+    )
+    write_report([ev / "eval.json"], tmp_path / "report")
+    beyond = (tmp_path / "report" / "table1_beyond.md").read_text()
+    assert "One tempo 1.5x" in beyond
+    assert "One tempo 1.5x" not in (tmp_path / "report" / "table1.md").read_text()
+    M.unregister(one_tempo.label)
+    assert one_tempo.label not in M.GROUPS["beyond"]
+    M.register(one_tempo)  # the fixture unregisters it again

@@ -19,7 +19,7 @@ def cube():
     tasks.unregister(TASK.name)
 
 
-@pytest.mark.parametrize("name", ["block", "rope"])
+@pytest.mark.parametrize("name", tasks.names())
 def test_every_task_resets_and_steps_without_nan(name):
     from egospeedup.sim.env import UR5eEnv
 

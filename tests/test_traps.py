@@ -27,7 +27,78 @@ def test_human_fps_without_seconds_is_refused(robot_file, human_file, tmp_path, 
     )
     assert rc == 0, err
     rc, _, err = cli("tempo", robot_file, human_file, "-o", out, "--time-base", "steps", "--force")
-    assert rc == 0, err  # the default rate, not given: nothing to refuse
+    assert rc == 0, err  # no rate given: nothing to refuse
+
+
+def _drop_fps(path):
+    import h5py
+
+    with h5py.File(path, "r+") as f:
+        del f["data"].attrs["fps"]
+    return path
+
+
+def test_rates_are_never_guessed(robot_file, human_file, tmp_path, cli):
+    """A rate --time-base seconds needs and no file gives is an error naming its option;
+    what the files give is what the record says."""
+    import json
+
+    out = tmp_path / "t.csv"
+    # the human rate: no segment-human sidecar, no --human-fps
+    rc, _, err = cli("tempo", robot_file, human_file, "-o", out, "--time-base", "seconds")
+    assert rc == 2 and "pass --human-fps" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+    # the robot rate: a file without /data fps is not taken as 10 Hz
+    bare = _drop_fps(robot_file)
+    args = ["tempo", bare, human_file, "-o", out, "--time-base", "seconds", "--human-fps", 30]
+    rc, _, err = cli(*args)
+    assert rc == 2 and "records no fps" in err and "--robot-fps" in err and not out.exists()
+    rc, _, err = cli(*args, "--robot-fps", 15)
+    assert rc == 0, err
+    rec = json.loads(out.with_name(out.name + ".json").read_text())
+    assert rec["config"]["robot_fps"] == 15 and rec["config"]["time_scale"] == 2.0
+    # step mode: a file without a rate records none
+    rc, _, err = cli("tempo", bare, human_file, "-o", tmp_path / "s.csv")
+    assert rc == 0, err
+    rec = json.loads((tmp_path / "s.csv.json").read_text())
+    assert rec["config"]["robot_fps"] is None and "warning" not in err
+
+
+def test_robot_fps_against_a_recorded_rate_is_refused(robot_file, human_file, tmp_path, cli):
+    out = tmp_path / "t.csv"
+    rc, _, err = cli(
+        "tempo",
+        robot_file,
+        human_file,
+        "-o",
+        out,
+        "--time-base",
+        "seconds",
+        "--human-fps",
+        20,
+        "--robot-fps",
+        15,
+    )
+    assert rc == 2 and "records fps 10" in err and not out.exists()
+
+
+def test_step_mode_over_rates_that_differ_names_seconds(robot_file, human_file, tmp_path, cli):
+    """A 30 fps human (recorded by segment-human) against a 10 fps robot in step mode: a
+    warning that names --time-base seconds; the table is still written."""
+    import json
+
+    side = human_file.with_name(human_file.name + ".json")
+    side.write_text(json.dumps({"config": {"fps": 30}}))
+    out = tmp_path / "t.csv"
+    rc, _, err = cli("tempo", robot_file, human_file, "-o", out)
+    assert rc == 0 and out.exists()
+    assert "10 Hz" in err and "30 Hz" in err and "--time-base seconds" in err
+    rc, _, err = cli(
+        "tempo", robot_file, human_file, "-o", out, "--force", "--time-base", "seconds"
+    )
+    assert rc == 0 and "warning" not in err
+    rec = json.loads(out.with_name(out.name + ".json").read_text())
+    assert rec["config"]["human_fps"] == 30 and rec["config"]["time_scale"] == 3.0
 
 
 def test_no_command_replaces_an_output_without_force(tmp_path, cli, robot_file, human_file):

@@ -11,8 +11,8 @@ import torch
 
 from egospeedup.errors import UsageError
 from egospeedup.methods import Method, Train
-from egospeedup.methods.base import Targets
 from egospeedup.methods.chunks import FixedTargets, chunks_at
+from egospeedup.policy.targets import Targets
 
 TEMPO = 1.5
 

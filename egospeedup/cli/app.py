@@ -27,6 +27,7 @@ from egospeedup import __version__
 from egospeedup.atomic import check_output_path
 from egospeedup.errors import EgoSpeedupError
 from egospeedup.execution.history import HISTORIES
+from egospeedup.extras import missing_extra
 from egospeedup.sim import tasks as sim_tasks
 
 try:  # recent typer ships its own click
@@ -248,6 +249,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (KeyboardInterrupt, typer.Abort):
         _fail(prog, "interrupted; no output was written")
         return 130
+    except ModuleNotFoundError as exc:  # a light install without the extra a command needs
+        message = missing_extra(exc)
+        if message is None:
+            raise
+        _fail(prog, message)
+        return 1
     except OSError as exc:  # e.g. an unwritable output folder
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
         _fail(prog, f"{where}{exc.strerror or exc}")

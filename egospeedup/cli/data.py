@@ -27,6 +27,7 @@ from egospeedup.cli.app import (
 )
 from egospeedup.display import format_table
 from egospeedup.errors import UsageError
+from egospeedup.execution.phases import PhaseSchema
 from egospeedup.methods.demospeedup import entropy_file
 from egospeedup.phases import recorded_fps
 from egospeedup.plots import figure_format, plot_tempo_profile
@@ -97,13 +98,21 @@ def tempo(
         ),
     ] = TimeBase.steps,
     human_fps: Annotated[
-        float,
+        float | None,
         typer.Option(
             help="Human recording rate in Hz, > 0 (for --time-base seconds).  \\[default: the "
-            "rate segment-human recorded beside HUMAN (HUMAN.json), else 20]",
+            "rate segment-human recorded beside HUMAN (HUMAN.json); without one, required]",
             show_default=False,
         ),
-    ] = 20.0,
+    ] = None,
+    robot_fps: Annotated[
+        float | None,
+        typer.Option(
+            help="Robot recording rate in Hz, > 0, for a robot file that records none (its "
+            "/data fps attribute).  \\[default: the file's]",
+            show_default=False,
+        ),
+    ] = None,
     robot_phases: RobotPhases = None,
     plot: Annotated[
         Path | None,
@@ -137,38 +146,43 @@ def tempo(
 
     if plot_episodes is not None and plot is None:
         raise UsageError("--plot-episodes applies only with --plot")
-    if time_base == TimeBase.steps and _given(ctx, "human_fps"):
-        raise UsageError(
-            "--human-fps applies only with --time-base seconds: the default compares recorded "
-            "steps, whatever the rates; add --time-base seconds to compare wall-clock time"
-        )
+    for opt in ("human_fps", "robot_fps"):
+        if time_base == TimeBase.steps and _given(ctx, opt):
+            raise UsageError(
+                f"--{opt.replace('_', '-')} applies only with --time-base seconds: the default "
+                "compares recorded steps, whatever the rates; add --time-base seconds to "
+                "compare wall-clock time"
+            )
     inputs = [robot, human, robot_phases]
     check_output_path(output, inputs)
     check_output_path(output.with_name(output.name + ".json"), inputs)
     if plot is not None:
         figure_format(plot)
         check_output_path(plot, [*inputs, output])
-    if time_base == TimeBase.seconds:
-        rec = recorded_fps(human)
-        if rec is not None and not _given(ctx, "human_fps"):
-            human_fps = rec[0]
+    rec = recorded_fps(human)
+    if rec is not None and human_fps is None:
+        human_fps = rec[0]
+        if time_base == TimeBase.seconds:
             typer.echo(f"human rate {human_fps:g} Hz, as segment-human recorded it in {rec[1]}")
-        elif rec is not None and rec[0] != human_fps:
-            typer.echo(
-                f"warning: --human-fps {human_fps:g} overrides the {rec[0]:g} Hz that "
-                f"segment-human recorded in {rec[1]}",
-                err=True,
-            )
-        elif rec is None and not _given(ctx, "human_fps"):
-            typer.echo(
-                f"warning: assuming the human recording at {human_fps:g} Hz ({human} records no "
-                "rate); pass --human-fps",
-                err=True,
-            )
+    elif rec is not None and rec[0] != human_fps:
+        typer.echo(
+            f"warning: --human-fps {human_fps:g} overrides the {rec[0]:g} Hz that "
+            f"segment-human recorded in {rec[1]}",
+            err=True,
+        )
     config = TempoConfig(
-        agg.value, scope.value, refs, seed, time_base.value, human_fps, share=share.value
+        agg.value,
+        scope.value,
+        refs,
+        seed,
+        time_base.value,
+        human_fps,
+        robot_fps=robot_fps,
+        share=share.value,
     )
     result = estimate_tempo(robot, human, config, robot_phases)
+    for line in result.warnings:
+        typer.echo(line, err=True)
     write_tempo_table(output, result)
     title = (
         f"tempo over {len(result.episodes)} robot episodes, {len(result.refs)} human references "
@@ -413,17 +427,39 @@ def segment(
             show_default=False,
         ),
     ] = None,
+    schema: Annotated[
+        str | None,
+        typer.Option(
+            help="Another phase schema, name:event per phase (events close, motion, open; "
+            "motion@0.05 its own tolerance in m), e.g. reach,move:close,release:open; the "
+            "execution library's (docs/own-loop.md).  \\[default: the four phases]",
+            show_default=False,
+        ),
+    ] = None,
     force: Force = False,
 ) -> None:
     """Segment robot episodes into four phases: approach, grasp, manipulation, release.
 
     Grasp and release start at the gripper close and open events of the actions (last
     dimension); manipulation starts at the onset of object motion in the observations.
-    Writes the phase table CSV that `tempo --robot-phases` reads.
+    --schema declares any other ordered phases by their start events. Writes the phase
+    table CSV that `tempo --robot-phases` reads.
 
     Example: egospeedup segment data/block/robot.h5 -o phases.csv --phase-names approach,grasp,place,release
     """
     _refuse_existing(force, output, inputs=[robot])
+    parsed = None
+    if schema is not None:
+        for opt, given in (
+            ("--phase-names", phase_names is not None),
+            ("--onset", onset != "auto"),
+        ):
+            if given:
+                raise UsageError(
+                    f"{opt} does not apply with --schema: the schema names the phases and "
+                    "starts each on its event"
+                )
+        parsed = PhaseSchema.parse(schema, tolerance)
 
     b, used, names = segment_to_csv(
         robot,
@@ -434,6 +470,7 @@ def segment(
         tolerance=tolerance,
         gripper=gripper,
         onset=onset,
+        schema=parsed,
     )
     typer.echo(used)
     lengths = [list(map(int, (v[1:] - v[:-1]))) for v in b.values()]

@@ -87,6 +87,21 @@ def export_lerobot_(
             show_default=False,
         ),
     ] = None,
+    robot_type: Annotated[
+        str | None,
+        typer.Option(
+            help="info.json robot_type (e.g. so100_follower).  \\[default: the one an "
+            "imported file recorded; ur5e for this tool's simulation; else none]",
+            show_default=False,
+        ),
+    ] = None,
+    fps: Annotated[
+        float | None,
+        typer.Option(
+            help="Recording rate in Hz for a file that records none (its /data fps).",
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Write a LeRobot v3.0 dataset resampled in time by the file's retimed tempo.
 
@@ -101,7 +116,14 @@ def export_lerobot_(
         return tuple(k.strip() for k in text.split(",") if k.strip()) if text else ()
 
     s = export_lerobot(
-        retimed, output, task=task, state=keys(state), env_state=keys(env_state), progress=True
+        retimed,
+        output,
+        task=task,
+        state=keys(state),
+        env_state=keys(env_state),
+        robot_type=robot_type,
+        fps=fps,
+        progress=True,
     )
     typer.echo(
         f"wrote {s.path}: {s.episodes} episodes, {s.frames} frames (from {s.source_frames})"

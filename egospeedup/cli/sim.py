@@ -261,6 +261,14 @@ def eval_(
     workers: Annotated[
         int, typer.Option(min=1, help="Parallel worker processes (results do not depend on it).")
     ] = 1,
+    lockstep: Annotated[
+        int,
+        typer.Option(
+            min=1,
+            help="Run each worker's trials N at a time, side by side, every round of plans "
+            "in one batched forward (1: one trial at a time; docs/evaluation.md).",
+        ),
+    ] = 1,
     action_steps: Annotated[
         int | None,
         typer.Option(
@@ -474,6 +482,7 @@ def eval_(
         first_config=first_config,
         seeds=tuple(seeds or ()),
         workers=workers,
+        lockstep=lockstep,
         action_steps=8 if action_steps is None else action_steps,
         flow_steps=flow_steps,
         video=video,

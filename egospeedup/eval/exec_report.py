@@ -59,7 +59,7 @@ def twin_table(evals: list[Evaluation], names: Mapping[str, str], alpha: float) 
     """Each execution-time method against the trained method of the same tempo, per task:
     successes of both, the paired p of success, both mean successful times over the trials
     both succeeded and its paired p. None when no pair was evaluated."""
-    from egospeedup.eval.report import render
+    from egospeedup.eval.markdown import render
 
     by = by_task(evals)
     rows = []
@@ -164,7 +164,7 @@ def speed_table(evals: list[Evaluation], names: Mapping[str, str]) -> str:
     limit bound, and the trials a protective stop or an instability ended; which arm
     measured them. Methods whose trials predate the speed record are listed as not
     recorded."""
-    from egospeedup.eval.report import render
+    from egospeedup.eval.markdown import render
 
     by = by_task(evals)
     rows, flagged = [], []
@@ -348,7 +348,7 @@ def failure_phase_table(evals: list[Evaluation], names: Mapping[str, str]) -> st
     phase they ended in (the online phase tracker's ``end_phase``), each cell the count
     and its failure kinds, and the median time (s) the failures ended. Trials recorded
     before the phase was kept fall under 'not recorded'."""
-    from egospeedup.eval.report import render
+    from egospeedup.eval.markdown import render
     from egospeedup.sim import tasks
 
     by = by_task(evals)

@@ -115,14 +115,14 @@ def plot_tempo_progress(
 
 def tempo_sources(e: Evaluation) -> dict[str, Path | tuple[float, float]]:
     """Each method's tempo, from its first run folder: the tempo profile the run wrote
-    (:data:`egospeedup.methods.base.TEMPO_PROFILE`: a retimed file's per-step tempo,
+    (:data:`egospeedup.policy.targets.TEMPO_PROFILE`: a retimed file's per-step tempo,
     SpeedAug's range, AutoSpeed's ratio-head tempo). Runs that predate the profile are read
     through their config.json: SpeedAug's range, AutoSpeed's ``ratio_tempo.h5``, or the
     training file when it is a retimed one. Methods trained on a plain file are left out
     (tempo 1, the dashed line)."""
     import h5py
 
-    from egospeedup.methods.base import TEMPO_PROFILE, read_tempo_profile
+    from egospeedup.policy.targets import TEMPO_PROFILE, read_tempo_profile
 
     d = json.loads(e.path.read_text(encoding="utf-8"))
     out: dict[str, Path | tuple[float, float]] = {}

@@ -26,7 +26,7 @@ from egospeedup.atomic import atomic_output
 from egospeedup.episodes import open_robot_file, read_actions, read_robot_index
 from egospeedup.errors import InputError, UsageError
 from egospeedup.eval.grasp import GraspTimer
-from egospeedup.eval.report import render
+from egospeedup.eval.markdown import render
 from egospeedup.eval.stats import summarize
 from egospeedup.provenance import file_record, run_record, to_json
 from egospeedup.retime import integrated_indices, interpolate_actions, retime_indices

@@ -27,6 +27,7 @@ from egospeedup.eval.figures import (
     same_tempo_as_base,
     tempo_sources,
 )
+from egospeedup.eval.markdown import render
 from egospeedup.eval.results import (
     Evaluation,
     by_task,
@@ -45,33 +46,6 @@ ALPHA = 0.05
 
 
 # ----------------------------------------------------------------------------- rendering
-def render(
-    header: Sequence[str],
-    rows: Sequence[Sequence[object]],
-    *,
-    title: str = "",
-    notes: Sequence[str] = (),
-    markdown: bool = False,
-) -> str:
-    """A table as aligned text (terminal) or as a markdown pipe table (files).
-
-    Cells may carry ``**bold**`` and ``*`` marks; in text they print as they are.
-    """
-    if not markdown:
-        from egospeedup.display import format_table
-
-        body = format_table(header, rows, title)
-        return body + "".join(f"\n{n}" for n in notes)
-    esc = lambda c: str(c).replace("|", "\\|")
-    lines = [f"# {title}", ""] if title else []
-    lines.append("| " + " | ".join(esc(h) for h in header) + " |")
-    lines.append("| " + " | ".join("---" for _ in header) + " |")
-    lines += ["| " + " | ".join(esc(c) for c in r) + " |" for r in rows]
-    if notes:
-        lines += ["", *notes]
-    return "\n".join(lines) + "\n"
-
-
 def _f(x: float | None, spec: str = ".2f") -> str:
     return "-" if x is None else format(x, spec)
 
@@ -314,14 +288,22 @@ def table2(
 
 
 # ----------------------------------------------------------------------------- the report
-METHOD_NAMES = {m.label: m.name for m in registry.in_table("I")}
-"""Table I's rows in the paper's order (label -> the paper's name), from the registry."""
-ABLATIONS = tuple((m.label, m.name) for m in registry.in_table("II"))
-"""Table II's rows (label, the paper's description), from the registry."""
-BEYOND = {m.label: m.name for m in registry.in_table("beyond")}
-"""The variants beyond the paper (label -> name): reported beside the paper's tables."""
-EXEC = {m.label: m.name for m in registry.in_table("exec")}
-"""The execution-time speed-ups (label -> name): their own table beside Table I."""
+def table_names(table: str) -> dict[str, str]:
+    """label -> row name of the methods of a table (``I``, ``II``, ``beyond``, ``exec``)
+    in registry order, read from the registry when called (a method registered later is
+    routed to its table)."""
+    return {m.label: m.name for m in registry.in_table(table)}
+
+
+def __getattr__(name: str):
+    """``METHOD_NAMES`` (Table I), ``ABLATIONS`` (Table II, as (label, name) pairs),
+    ``BEYOND`` (the variants beyond the paper) and ``EXEC`` (the execution-time
+    speed-ups): :func:`table_names`, computed on each access."""
+    tables = {"METHOD_NAMES": "I", "ABLATIONS": "II", "BEYOND": "beyond", "EXEC": "exec"}
+    if name not in tables:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    names = table_names(tables[name])
+    return tuple(names.items()) if name == "ABLATIONS" else names
 
 
 GRASP_HEADER = (
@@ -545,7 +527,7 @@ def _write_exec(
     and success_speed.png, when an execution-time method was evaluated."""
     from egospeedup.atomic import atomic_output
 
-    execs = [m for m in EXEC if m in labels]
+    execs = [m for m in table_names("exec") if m in labels]
     if not execs or nominal not in labels:
         return []
     names = registry.names()
@@ -589,6 +571,8 @@ def write_report(
     tempo data is not at hand (a fresh clone holds the evaluations, not the training
     files): the report never replaces the figure with one that lacks curves. ``warn``, when given, is called with one line for
     each figure or curve left out and why. Returns the paths written."""
+    method_names, ablations = table_names("I"), tuple(table_names("II").items())
+    beyond_names, exec_names = table_names("beyond"), table_names("exec")
     from egospeedup.atomic import atomic_output
 
     evals = [load_evaluation(p) for p in eval_paths]
@@ -608,8 +592,8 @@ def write_report(
         nominal=nominal,
         ours=ours,
         alpha=alpha,
-        names=METHOD_NAMES,
-        exclude=[label for label, _ in ABLATIONS] + list(BEYOND) + list(EXEC),
+        names=method_names,
+        exclude=[label for label, _ in ablations] + list(beyond_names) + list(exec_names),
     )
     arm_note = earlier_arm_note(by, registry.names())
     t1 += arm_note
@@ -617,11 +601,11 @@ def write_report(
         tmp.write_text(t1, encoding="utf-8")
     written.append(out / "table1.md")
     labels = {m for e in by.values() for m in e.labels}
-    beyond = [m for m in BEYOND if m in labels]
+    beyond = [m for m in beyond_names if m in labels]
     if beyond and nominal in labels:  # the variants beside the paper's protocol
         bases = [registry.REGISTRY[m].base for m in beyond]
         keep = {nominal, *beyond, *(b for b in bases if b in labels)}
-        shown_b = {k: v for k, v in {**METHOD_NAMES, **BEYOND}.items() if k in keep}
+        shown_b = {k: v for k, v in {**method_names, **beyond_names}.items() if k in keep}
         ref = registry.OURS_BEYOND if registry.OURS_BEYOND in labels else ours
         tb = table1(
             evals,
@@ -637,7 +621,7 @@ def write_report(
         written.append(out / "table1_beyond.md")
     written += _write_exec(evals, out, labels, nominal, alpha, arm_note)
     if any(ours in e.labels for e in by.values()):  # Table II: over the tasks it shares
-        t2 = table2(evals, ABLATIONS, ours=ours, alpha=alpha, name=METHOD_NAMES.get(ours, ours))
+        t2 = table2(evals, ablations, ours=ours, alpha=alpha, name=method_names.get(ours, ours))
         with atomic_output(out / "table2.md") as tmp:
             tmp.write_text(t2 + arm_note, encoding="utf-8")
         written.append(out / "table2.md")
@@ -654,8 +638,8 @@ def write_report(
         written.append(out / "grasp.md")
     written.append(
         plot_failures_by_method(
-            out / "failures.png", evals, {k: v for k, v in shown.items() if k not in EXEC},
-            exclude=EXEC,
+            out / "failures.png", evals, {k: v for k, v in shown.items() if k not in exec_names},
+            exclude=exec_names,
         )
     )  # fmt: skip
     speeds = speed_table(evals, shown)
@@ -692,7 +676,7 @@ def write_report(
     }
     kept = (out / "tempo.png").is_file() and any(missing.values())
     if any(sources.values()) and not kept:
-        thin = [name for _, name in ABLATIONS]
+        thin = [name for _, name in ablations]
         written.append(plot_tempo_progress(out / "tempo.png", sources, thin=thin))
     if warn is not None:  # say which methods the tempo figure leaves out, and why
         for task, left in missing.items():

@@ -36,6 +36,9 @@ class EvalConfig:
     ``flow_steps`` Euler steps (None: each run's own), and with ``gripper_hysteresis``
     the gripper command decoded open/closed (:class:`egospeedup.policy.policy.GripperDecoder`).
     ``video``: render the first N trials of each method. ``workers`` changes only speed.
+    ``lockstep``: run each worker's trials this many at a time, every plan of a round in
+    one batched forward (:mod:`egospeedup.eval.lockstep`; 1: one trial at a time); a
+    trial's outcome depends on it only through the float rounding of a batched product.
     ``exec_tempo``: execute every method's chunks at a tempo (``--exec-tempo``: a number
     >= 1 or a tempo table CSV; :mod:`egospeedup.execution`) with the history
     ``exec_history`` and ``exec_entries`` entries per plan (None: chosen so a plan covers
@@ -70,6 +73,7 @@ class EvalConfig:
     jerk_limit: float | None = None
     speed_tolerance: float = SPEED_TOLERANCE
     tcp_stop: float | None = TCP_STOP_SPEED
+    lockstep: int = 1
 
     def __post_init__(self) -> None:
         tasks.check(self.task)
@@ -93,11 +97,16 @@ class EvalConfig:
             ("action_steps", 1),
             ("video", 0),
             ("first_config", 0),
+            ("lockstep", 1),
         ):
             if getattr(self, name) < low:
                 raise UsageError(
                     f"--{name.replace('_', '-')} must be >= {low}, got {getattr(self, name)}"
                 )
+        if self.lockstep > 1 and self.video:
+            raise UsageError(
+                "--lockstep runs trials side by side and renders none; leave out --video"
+            )
         if self.flow_steps is not None and self.flow_steps < 1:
             raise UsageError(f"--flow-steps must be >= 1, got {self.flow_steps}")
         seeds = tuple(int(s) for s in self.seeds) if self.seeds else (0,)
@@ -312,6 +321,17 @@ class _Worker:
         torch.set_num_threads(1)
         self.env = UR5eEnv(task, limits=config.limits())
         self.policies = [[make(self.env) for make in row] for row in members]
+        self._make_env = lambda: UR5eEnv(task, limits=config.limits())
+        self.envs = [self.env]  # lockstep's simulations, one per trial of a batch
+        self.rounds: list[int] = []  # lockstep's forward sizes
+
+    def run_batch(self, specs: list[TrialSpec]) -> list[ClosedLoopTrial]:
+        """Trials side by side (:func:`egospeedup.eval.lockstep.run_lockstep`)."""
+        from egospeedup.eval.lockstep import run_lockstep
+
+        trials, rounds = run_lockstep(specs, self.policies, self._make_env, self.envs)
+        self.rounds += rounds
+        return trials
 
     def run(self, spec: TrialSpec) -> ClosedLoopTrial:
         """One trial; with a video path, also render it to that MP4 file."""
@@ -345,6 +365,12 @@ def _run_trial(spec: TrialSpec) -> ClosedLoopTrial:
     return _worker.run(spec)
 
 
+def _run_batch(specs: list[TrialSpec]) -> list[ClosedLoopTrial]:
+    if _worker is None:
+        raise RuntimeError("evaluation worker used before its initializer ran")
+    return _worker.run_batch(specs)
+
+
 def plan_trials(rows: list[PolicyRow], config: EvalConfig, staging: Path | None) -> list[TrialSpec]:
     """Every row's trials, in (configuration, training seed, sampling seed) order; the
     first ``config.video`` of each are rendered into ``staging``."""
@@ -375,8 +401,23 @@ def _run_all(specs: list[TrialSpec], rows: list[PolicyRow], config: EvalConfig, 
 
     args = (config.task, [row.members for row in rows], config)
     results: list[ClosedLoopTrial] = []
+    n = config.lockstep
     with progress_bar(len(specs), f"eval {config.task}", "trial", progress) as bar:
-        if config.workers == 1:
+        if n > 1:
+            batches = [specs[i : i + n] for i in range(0, len(specs), n)]
+            if config.workers == 1:
+                worker = _Worker(*args)
+                done = map(worker.run_batch, batches)
+                for part in done:
+                    results += part
+                    bar.update(len(part))
+            else:
+                ctx = mp.get_context("spawn")
+                with ctx.Pool(config.workers, initializer=_init_worker, initargs=args) as pool:
+                    for part in pool.imap(_run_batch, batches, chunksize=1):
+                        results += part
+                        bar.update(len(part))
+        elif config.workers == 1:
             worker = _Worker(*args)
             for spec in specs:
                 results.append(worker.run(spec))

@@ -40,7 +40,7 @@ def seed_table(evals: list[Evaluation], names: Mapping[str, str]) -> str:
     """Per task and method: successes per training seed, the success rate with its
     seed-aware 95 % interval, and the difference from Nominal and from its base (pp, 95 %
     interval; and its sign on every seed)."""
-    from egospeedup.eval.report import render
+    from egospeedup.eval.markdown import render
 
     by = by_task(evals)
     ref = registry.REFERENCE
@@ -109,7 +109,7 @@ def machines_table(evals: list[Evaluation], names: Mapping[str, str]) -> str:
     """Which CPU model trained each training seed of each method, and which ran its
     trials, from the records (``train``'s and ``eval``'s provenance; ``merge-evals``
     keeps each pooled file's). Records made before the CPU was kept say so."""
-    from egospeedup.eval.report import render
+    from egospeedup.eval.markdown import render
 
     rows = []
     for task, e in by_task(evals).items():

@@ -88,9 +88,10 @@ class PhaseSchema:
         object.__setattr__(self, "motion_tolerance", tols)
 
     @classmethod
-    def parse(cls, spec: str) -> PhaseSchema:
+    def parse(cls, spec: str, tolerance: float = MOTION_TOLERANCE) -> PhaseSchema:
         """A schema from text: ``name:event,name:event,...``, the first event ``start``
-        (may be left out), ``motion@0.05`` for a motion event with its own tolerance (m).
+        (may be left out), ``motion@0.05`` for a motion event with its own tolerance (m;
+        ``tolerance`` where none is given).
 
         Example: ``reach,move:close,release:open``.
         """
@@ -102,7 +103,7 @@ class PhaseSchema:
             event = event.strip() or ("start" if i == 0 else "")
             ev, _, tol = event.partition("@")
             try:
-                tols.append(float(tol) if tol else MOTION_TOLERANCE)
+                tols.append(float(tol) if tol else float(tolerance))
             except ValueError:
                 raise UsageError(
                     f"phase schema {spec!r}: {part!r} has tolerance {tol!r}; expected metres"

@@ -9,7 +9,7 @@ all typed. Every consumer reads this registry: ``egospeedup methods`` (the table
 from the typed fields).
 
 A method family with code of its own lives in its own module and implements the hooks
-of :class:`egospeedup.methods.base.Targets` that the training loop calls:
+of :class:`egospeedup.policy.targets.Targets` that the training loop calls:
 
 - :mod:`.chunks`: the training file's own chunks (Nominal, Global, EgoSpeedUp and its
   variants, DemoSpeedup: they differ in how ``retime`` makes the file);
@@ -20,18 +20,28 @@ of :class:`egospeedup.methods.base.Targets` that the training loop calls:
   :mod:`egospeedup.execution`; their entries here say only the tempo and history.
 
 Adding a method that combines existing options is one entry here; adding one with its
-own targets is one module with a :class:`~egospeedup.methods.base.Targets` subclass,
+own targets is one module with a :class:`~egospeedup.policy.targets.Targets` subclass,
 :func:`register_targets` and an entry whose :class:`Train` names it (docs/layout.md,
 "Adding a method").
 
 An entry's ``label`` is its folder name in the workflow's layout
 (``OUT/<task>/policies/<label>/``, ``OUT/<task>/eval/<label>/``) and its row key in the
-tables. Nothing here imports numpy, torch or mujoco.
+tables. Nothing here imports numpy, torch or mujoco. The target families' registry is the
+training loop's (:mod:`egospeedup.policy.targets`, re-exported here): the arrow runs from
+the methods to the policy, never back.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
+
+# The target families live with the training loop that calls them
+# (egospeedup.policy.targets); the tool's own are declared as entry points in pyproject.toml.
+from egospeedup.policy.targets import TARGETS as TARGETS
+from egospeedup.policy.targets import register_targets as register_targets
+from egospeedup.policy.targets import targets_for as targets_for
+from egospeedup.policy.targets import unregister_targets as unregister_targets
 
 
 @dataclass(frozen=True)
@@ -282,7 +292,7 @@ class Method:
     def tempo_source(self) -> str:
         """Where the tempo figure finds its tempo when its runs are not at hand: ``data``
         (the ``tempo`` of its training file), ``speed_aug`` (the drawn range), ``run`` (the
-        profile its training writes, :data:`egospeedup.methods.base.TEMPO_PROFILE`) or
+        profile its training writes, :data:`egospeedup.policy.targets.TEMPO_PROFILE`) or
         ``none`` (tempo 1). A run at hand carries its own profile."""
         if self.run is not None:
             return "none"
@@ -465,19 +475,41 @@ REGISTRY: dict[str, Method] = {m.label: m for m in (*_PAPER, *_BEYOND, *_EXEC)}
 Table II, the variants beyond the paper, then the execution-time speed-ups."""
 
 
-GROUPS: dict[str, tuple[str, ...]] = {
-    "paper": tuple(m.label for m in _PAPER),
-    "obs": tuple(
-        m.label
-        for m in _BEYOND
-        if m.fit.obs_spacing == "tempo" and m.base in {p.label for p in _PAPER if p.table == "I"}
-    ),
-    "beyond": tuple(m.label for m in _BEYOND),
-    "exec": tuple(m.label for m in _EXEC),
-}
+def _group(name: str) -> tuple[str, ...]:
+    table = {"paper": ("I", "II"), "beyond": ("beyond",), "exec": ("exec",)}
+    if name == "obs":
+        first = {m.label for m in REGISTRY.values() if m.table == "I"}
+        return tuple(
+            m.label
+            for m in REGISTRY.values()
+            if m.table == "beyond" and m.fit.obs_spacing == "tempo" and m.base in first
+        )
+    return tuple(m.label for m in REGISTRY.values() if m.table in table[name])
+
+
+class _Groups(Mapping):
+    """The named selections, computed from :data:`REGISTRY` on each access (a method
+    registered later belongs to its group)."""
+
+    _NAMES = ("paper", "obs", "beyond", "exec")
+
+    def __getitem__(self, name: str) -> tuple[str, ...]:
+        if name not in self._NAMES:
+            raise KeyError(name)
+        return _group(name)
+
+    def __iter__(self):
+        return iter(self._NAMES)
+
+    def __len__(self) -> int:
+        return len(self._NAMES)
+
+
+GROUPS: Mapping[str, tuple[str, ...]] = _Groups()
 """Named selections (the workflow's ``methods``): the paper's Table I and II; the
 tempo-spaced-observation variant of every retimed method of Table I (the table beside
-Table I); every variant beyond the paper; the execution-time speed-ups."""
+Table I); every variant beyond the paper; the execution-time speed-ups. Views of the
+registry by table, so a method :func:`register` adds is in its group."""
 
 REFERENCE = _PAPER[0].label
 """The reference of every table (speedup 1): Nominal."""
@@ -487,23 +519,15 @@ OURS_BEYOND = _BEYOND[0].label
 """The variant the marks of the table beside the paper test: EgoSpeedUp + tempo-spaced obs."""
 
 
-TARGETS: dict[str, str | type] = {
-    "chunks": "egospeedup.methods.chunks:FileChunks",
-    "speedaug": "egospeedup.methods.speedaug:SpeedAug",
-    "autospeed": "egospeedup.methods.autospeed:AutoSpeed",
-}
-"""Target family name -> its :class:`~egospeedup.methods.base.Targets` class, or the
-``module:Class`` path it is imported from when a run first trains with it (this module
-stays free of torch)."""
-
-
 def family_of(
     targets: str | None,
     speed_aug: object | None = None,
     autospeed: object | None = None,
 ) -> str:
-    """The target family a training config selects: ``targets`` by name, else AutoSpeed's
-    or SpeedAug's range, else the file's chunks."""
+    """The target family a method's training selects (the registry's view, without
+    importing the families): ``targets`` by name, else AutoSpeed's or SpeedAug's range,
+    else the file's chunks (what :func:`egospeedup.policy.targets.targets_for` resolves
+    from the families' own options)."""
     if targets is not None:
         return targets
     if autospeed is not None:
@@ -511,45 +535,6 @@ def family_of(
     if speed_aug is not None:
         return "speedaug"
     return "chunks"
-
-
-def register_targets(name: str, cls: type | str) -> None:
-    """Register a target family (a :class:`~egospeedup.methods.base.Targets` subclass or
-    its ``module:Class`` path) under ``name``, selectable as ``train --targets NAME``.
-
-    Raises:
-        ValueError: ``name`` is taken by another family.
-    """
-    have = TARGETS.get(name, cls)
-    if have is not cls and have != cls:
-        raise ValueError(f"target family {name!r} is registered already ({have})")
-    TARGETS[name] = cls
-
-
-def targets_for(cfg):
-    """The :class:`~egospeedup.methods.base.Targets` of a training config (a new instance).
-
-    Raises:
-        UsageError: an unknown ``--targets`` family, listing the registered ones, or one
-            that its own option selects (``--speed-aug``), naming that option.
-    """
-    import importlib
-
-    from egospeedup.errors import UsageError
-
-    name = family_of(cfg.targets, cfg.speed_aug, cfg.autospeed)
-    if name not in TARGETS:
-        raise UsageError(f"unknown --targets {name!r}; expected one of {', '.join(TARGETS)}")
-    cls = TARGETS[name]
-    if isinstance(cls, str):
-        module, _, attr = cls.partition(":")
-        cls = TARGETS[name] = getattr(importlib.import_module(module), attr)
-    if cfg.targets is not None and cls.selected_by is not None:
-        raise UsageError(
-            f"--targets {name}: give {cls.selected_by} LO:HI instead; it selects the family "
-            "with its tempo range"
-        )
-    return cls(cfg)
 
 
 def register(method: Method) -> Method:

@@ -19,8 +19,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from egospeedup.methods.base import Targets
 from egospeedup.policy.dataset import speed_chunks
+from egospeedup.policy.targets import Targets
 
 
 def chunks_at(data, idx: np.ndarray, tempo: float, horizon: int) -> tuple[np.ndarray, np.ndarray]:

@@ -13,8 +13,8 @@ import numpy as np
 import torch
 
 from egospeedup.errors import UsageError
-from egospeedup.methods.base import Targets
 from egospeedup.methods.chunks import FromActions, chunks_at
+from egospeedup.policy.targets import Targets
 
 
 class _Drawn(FromActions):

@@ -67,14 +67,35 @@ class RunMeta:
 
 
 def relative_frame(
-    obs_keys: list[str], obs_dims: list[int], action_dim: int, key: str
+    obs_keys: list[str], obs_dims: list[int], action_dim: int, key: str, required: bool = False
 ) -> dict | None:
     """Where the observation ``key`` (the current joint positions) sits in the observation
-    vector, if the run predicts joint targets relative to it; None: absolute targets."""
-    if not key or key not in obs_keys:
+    vector, if the run predicts joint targets relative to it; None: absolute targets
+    (``key`` empty or ``none``, or, unless ``required``, absent or wider than the actions).
+
+    Raises:
+        UsageError: ``required`` and ``key`` is not an observation of the run, or wider
+            than the actions (its values offset the first action dimensions).
+    """
+    from egospeedup.errors import UsageError
+
+    if not key or key.lower() == "none":
+        return None
+    if key not in obs_keys:
+        if required:
+            raise UsageError(
+                f"--relative-key {key!r} is not an observation of the run; expected one of "
+                f"{', '.join(obs_keys)}, or none for absolute targets"
+            )
         return None
     i = obs_keys.index(key)
     if obs_dims[i] > action_dim:
+        if required:
+            raise UsageError(
+                f"--relative-key {key!r} has {obs_dims[i]} values, more than the "
+                f"{action_dim} action dimensions it would offset; expected a key at most as "
+                "wide as the actions, or none"
+            )
         return None
     return {"key": key, "offset": int(sum(obs_dims[:i])), "dims": int(obs_dims[i])}
 

@@ -22,6 +22,10 @@ PANELS = ("Schedule", "Network", "Observations", "Machine")
 """The groups of ``egospeedup train --help``, in order."""
 
 
+RELATIVE_KEY = "joint_pos"
+"""The observation joint targets are predicted relative to by default (``--relative-key``)."""
+
+
 @dataclass
 class TrainConfig:
     """Everything that determines a training run (saved to ``config.json``)."""
@@ -99,10 +103,21 @@ class TrainConfig:
     0: off); see :data:`egospeedup.policy.normalizer.OBS_CLIP`."""
     valid_fraction: float = 0.1
     """Fraction of episodes held out for validation (seeded, by episode)."""
-    relative_to: str = "joint_pos"
+    relative_to: str = option(
+        RELATIVE_KEY,
+        help="Predict the first action dimensions relative to this observation (the current "
+        "joint positions, as wide or narrower than the actions); none: absolute targets. "
+        "The default applies where the file has it.",
+        panel="Observations",
+        flag="--relative-key",
+        metavar="KEY",
+    )
     """Predict the joint targets relative to this observation (the current joint
-    positions), so the network resolves millimetres rather than the whole workspace;
-    empty or absent from the observations: absolute targets."""
+    positions, in the first action dimensions), so the network resolves millimetres rather
+    than the whole workspace; ``none`` or empty: absolute targets. The default
+    (:data:`RELATIVE_KEY`) falls back to absolute targets where the file has no such key;
+    any other key must be an observation of the run
+    (:func:`egospeedup.policy.checkpoint.relative_frame`)."""
     backbone: str = option(
         "dit",
         help="Velocity network: dit (as the paper's DiTX) or mlp (faster, less precise).",
@@ -174,7 +189,7 @@ class TrainConfig:
         panel="Schedule",
         metavar="<name>",
     )
-    """A target family registered with :func:`egospeedup.methods.register_targets` (a
+    """A target family registered with :func:`egospeedup.policy.targets.register_targets` (a
     method with targets of its own, docs/layout.md); None: the family ``speed_aug`` or
     ``autospeed`` selects, else the training file's chunks."""
     flow_steps: int = 10

@@ -117,10 +117,18 @@ def sample(
     action_dim: int,
     steps: int,
     generator: torch.Generator | None = None,
+    noise: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """Euler integration of the velocity field from noise: obs (B, S, D) -> (B, H, A) in [-1, 1]."""
+    """Euler integration of the velocity field from noise: obs (B, S, D) -> (B, H, A) in [-1, 1].
+
+    ``noise``: the (B, H, A) starting noise, where the caller drew it (each row from its
+    own trial's generator, :class:`egospeedup.eval.lockstep.BatchSampler`); else drawn
+    here from ``generator``."""
     B = obs.shape[0]
-    x = torch.randn((B, horizon, action_dim), generator=generator, device=obs.device)
+    if noise is None:
+        x = torch.randn((B, horizon, action_dim), generator=generator, device=obs.device)
+    else:
+        x = noise.to(obs.device)
     cond = model.encode(obs)
     for k in range(steps):
         t = torch.full((B,), k / steps, device=obs.device)

@@ -101,19 +101,35 @@ class Policy:
             schema = PhaseSchema.four_phase(exec_tempo.phase_names)
         self.exec_tempo = exec_tempo
         self.ctrl_dt = float(ctrl_dt)
-        self.executor = Executor(
-            self._chunk,
-            horizon=self.horizon,
-            obs_steps=self.obs_steps,
-            plan_steps=action_steps,
-            tempo=exec_tempo,
-            schema=schema,
-            object_key=object_key,
-            gripper=gripper,
-            flatten=self.flatten,
-            ctrl_dt=self.ctrl_dt,
-            action_dim=self.action_dim,
-        )
+        self.sampler = None  # a BatchSampler that batches this policy's plans with others'
+        self._executor_args = {
+            "horizon": self.horizon,
+            "obs_steps": self.obs_steps,
+            "plan_steps": action_steps,
+            "tempo": exec_tempo,
+            "schema": schema,
+            "object_key": object_key,
+            "gripper": gripper,
+            "flatten": self.flatten,
+            "ctrl_dt": self.ctrl_dt,
+            "action_dim": self.action_dim,
+        }
+        self.executor = Executor(self._chunk, **self._executor_args)
+
+    def fork(self, sampler=None) -> Policy:
+        """Another policy of this network (shared, not copied): its own execution state
+        (:class:`~egospeedup.execution.Executor`) and sampling generator, so it runs a
+        trial of its own beside this one; with ``sampler``, its plans go to that batch
+        sampler (:class:`egospeedup.eval.lockstep.BatchSampler`), which predicts many
+        trials' chunks in one forward, each from its own trial's noise."""
+        import copy
+
+        twin = copy.copy(self)
+        twin.generator = torch.Generator(device=self.device).manual_seed(0)
+        twin.sampler = sampler
+        twin._executor_args = {**self._executor_args, "flatten": twin.flatten}
+        twin.executor = Executor(twin._chunk, **twin._executor_args)
+        return twin
 
     # ---------------------------------------------------------------- properties
     @property
@@ -164,8 +180,14 @@ class Policy:
 
     # ---------------------------------------------------------------- chunks
     def _chunk(self, history: np.ndarray) -> np.ndarray:
-        """The executor's chunk policy: :meth:`predict` (looked up at every plan)."""
-        return self.predict(history)
+        """The executor's chunk policy: :meth:`predict` (looked up at every plan), or,
+        with a batch sampler, the same chunk from the sampler's batched forward (the
+        noise drawn here, from this policy's generator, as :meth:`predict` draws it)."""
+        if self.sampler is None:
+            return self.predict(history)
+        arr = self._history_array(history)
+        noise = torch.randn((1, self.horizon, self.action_dim), generator=self.generator)
+        return self.sampler.sample(self, arr, noise[0])
 
     def flatten(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """One observation dict -> the (D,) vector the network was trained on."""
@@ -193,13 +215,19 @@ class Policy:
 
     @torch.inference_mode()
     def sample_chunks(
-        self, histories: np.ndarray, n: int = 1, flow_steps: int | None = None
+        self,
+        histories: np.ndarray,
+        n: int = 1,
+        flow_steps: int | None = None,
+        noise: torch.Tensor | None = None,
     ) -> np.ndarray:
         """``n`` sampled chunks for each of B observation histories, in one batch.
 
         Args:
             histories: (B, S, D) observation histories (unnormalised).
             n: samples per history.
+            noise: (B * n, H, A) starting noise (default: drawn from the policy's
+                generator).
 
         Returns:
             (B, n, H, A) action chunks in original units.
@@ -219,6 +247,7 @@ class Policy:
             self.action_dim,
             flow_steps or self.flow_steps,
             self.generator,
+            noise,
         )
         chunks = self.act_norm.decode(x).cpu().numpy().reshape(B, n, self.horizon, -1)
         base = chunk_base(arr[:, -1], self.meta.relative, self.action_dim)

@@ -34,8 +34,6 @@ import torch
 
 from egospeedup.atomic import atomic_output
 from egospeedup.errors import InputError, UsageError
-from egospeedup.methods import targets_for
-from egospeedup.methods.base import TEMPO_PROFILE, Targets, write_tempo_profile
 from egospeedup.policy.checkpoint import (
     CHECKPOINT,
     CONFIG,
@@ -45,7 +43,7 @@ from egospeedup.policy.checkpoint import (
     chunk_base,
     relative_frame,
 )
-from egospeedup.policy.config import TrainConfig
+from egospeedup.policy.config import RELATIVE_KEY, TrainConfig
 from egospeedup.policy.dataset import ChunkData, load_chunk_data, spaced_history
 from egospeedup.policy.flow import consistency_count, draw_noise, flow_loss, masked_mse
 from egospeedup.policy.loop import run_loop
@@ -56,6 +54,7 @@ from egospeedup.policy.runlog import (
     learning_rate,
 )
 from egospeedup.policy.runlog import read_log as _read_log
+from egospeedup.policy.targets import TEMPO_PROFILE, Targets, targets_for, write_tempo_profile
 from egospeedup.provenance import file_record, run_record, sha256_file, to_json
 
 RESUMABLE = ("steps", "device", "threads", "checkpoint_every", "log_every")
@@ -210,7 +209,13 @@ class _Member:
             episodes=len(data.episodes),
             train_samples=len(train_idx),
             valid_samples=len(val_idx),
-            relative=relative_frame(data.obs_keys, data.obs_dims, data.action_dim, cfg.relative_to),
+            relative=relative_frame(
+                data.obs_keys,
+                data.obs_dims,
+                data.action_dim,
+                cfg.relative_to,
+                required=cfg.relative_to != RELATIVE_KEY,
+            ),
         )
         self.data_record = file_record(spec.data_path, sha256=data_hash)
         # seeding: the initialisation from the global seed, everything after from gen

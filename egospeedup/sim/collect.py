@@ -19,6 +19,7 @@ import numpy as np
 
 from egospeedup import __version__
 from egospeedup.atomic import atomic_output
+from egospeedup.episodes import SIM_ENV_TYPE
 from egospeedup.errors import DemonstratorError, UsageError
 from egospeedup.phases import write_phase_table
 from egospeedup.segment import SegmentationError, object_points, segment_events
@@ -249,7 +250,7 @@ def env_args(task: str, seed: int) -> dict:
 
     return {
         "env_name": task,
-        "type": "egospeedup-mujoco",
+        "type": SIM_ENV_TYPE,
         "env_kwargs": {
             "task": task,
             "seed": seed,

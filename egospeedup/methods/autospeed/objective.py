@@ -13,8 +13,8 @@ import numpy as np
 import torch
 
 from egospeedup.methods.autospeed import model as AS
-from egospeedup.methods.base import TEMPO_PROFILE
 from egospeedup.policy.network import count_parameters
+from egospeedup.policy.targets import TEMPO_PROFILE
 
 
 def _candidates(m, H: int, device) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:

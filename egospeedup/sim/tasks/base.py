@@ -136,6 +136,8 @@ class Task(ABC):
         paper_nominal_time: the paper's Nominal mean successful time (s, Table I) the
             operator's pace is set to.
         paper_tempo: the paper's phase tempo profile (Sec. V) the human model is set to.
+        bundled_demos: (robot, human) demonstrations of its bundled data set
+            (``data/<name>/``, ``make data``).
     """
 
     name: ClassVar[str]
@@ -149,6 +151,7 @@ class Task(ABC):
     human: ClassVar[HumanTiming]
     paper_nominal_time: ClassVar[float]
     paper_tempo: ClassVar[tuple[float, ...]]
+    bundled_demos: ClassVar[tuple[int, int]] = (80, 40)
 
     @abstractmethod
     def add_objects(self, spec: mujoco.MjSpec) -> None:

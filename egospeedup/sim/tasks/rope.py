@@ -62,6 +62,7 @@ class RopeTask(Task):
     time_limit = 40.0
     paper_nominal_time = 14.76
     paper_tempo = (6.0, 3.6, 4.6, 1.0)
+    bundled_demos = (240, 40)  # Nominal underfits on 80 (docs/simulation.md)
     # Set to ~14.8 s (paper_nominal_time); a long, careful approach and grasp check on the
     # thin rope, a brisk release (so that the release tempo clamps to ~1, paper_tempo).
     operator = OperatorTiming(

@@ -1,9 +1,13 @@
 """The typed interface a method family implements: where its training targets come from,
-and what tempo profile its runs show.
+and what tempo profile its runs show; and the registry of families.
 
-The training loop (:mod:`egospeedup.policy.train`) knows no method by name. For each
-policy it asks :func:`egospeedup.methods.targets_for` for a :class:`Targets` instance
-and calls its hooks, in this order:
+The training loop (:mod:`egospeedup.policy.train`) knows no method by name, and imports
+nothing from :mod:`egospeedup.methods`. For each policy it asks :func:`targets_for` for a
+:class:`Targets` instance of the family its config selects, found among the families
+registered at run time (:func:`register_targets`) and those the installed packages
+declare as entry points of the group :data:`ENTRY_POINTS` (the tool's own:
+``chunks``, ``speedaug``, ``autospeed``, declared in its ``pyproject.toml``; a package of
+one's own can add a family the same way). Then it calls the hooks, in this order:
 
 1. :meth:`Targets.check_data` on the loaded training file (a family that builds its own
    chunks refuses a retimed file);
@@ -140,3 +144,102 @@ def read_tempo_profile(path: Path) -> Path | tuple[float, float] | None:
             return path if len(g) else None
     except OSError:
         return None
+
+
+# ----------------------------------------------------------------------------- the registry
+ENTRY_POINTS = "egospeedup.targets"
+"""The entry-point group a package declares its target families in (``name =
+"module:Class"``)."""
+
+TARGETS: dict[str, str | type] = {}
+"""Target families registered at run time (:func:`register_targets`): name -> the
+:class:`Targets` subclass or the ``module:Class`` path it is imported from when a run
+first trains with it. The installed families (:data:`ENTRY_POINTS`) come after these."""
+
+
+def _installed() -> dict[str, str]:
+    from importlib.metadata import entry_points
+
+    return {ep.name: ep.value for ep in entry_points(group=ENTRY_POINTS)}
+
+
+def families() -> dict[str, str | type]:
+    """Every known family: the installed ones (:data:`ENTRY_POINTS`), then those
+    registered at run time (which take precedence over an installed one of that name)."""
+    return {**_installed(), **TARGETS}
+
+
+DEFAULT_FAMILY = "chunks"
+"""The family of a config that selects none: the training file's own chunks."""
+
+
+def _load(name: str, known: dict[str, str | type]) -> type:
+    """The class of family ``name`` (imported from its ``module:Class`` path)."""
+    import importlib
+
+    cls = known[name]
+    if isinstance(cls, str):
+        module, _, attr = cls.partition(":")
+        cls = getattr(importlib.import_module(module), attr)
+        if name in TARGETS:
+            TARGETS[name] = cls
+    return cls
+
+
+def _option_field(option: str) -> str:
+    """``--speed-aug`` -> ``speed_aug`` (the config field behind a train option)."""
+    return option.lstrip("-").replace("-", "_")
+
+
+def register_targets(name: str, cls: type | str) -> None:
+    """Register a target family (a :class:`Targets` subclass or its ``module:Class``
+    path) under ``name``, selectable as ``train --targets NAME``, in this process (a
+    family for every process, the workers of ``train --jobs`` too, is declared as an entry
+    point instead: :data:`ENTRY_POINTS`).
+
+    Raises:
+        ValueError: ``name`` is taken by another family.
+    """
+    have = families().get(name, cls)
+    if have is not cls and have != cls:
+        raise ValueError(f"target family {name!r} is registered already ({have})")
+    TARGETS[name] = cls
+
+
+def unregister_targets(name: str) -> None:
+    """Remove a family added with :func:`register_targets` (tests)."""
+    TARGETS.pop(name, None)
+
+
+def targets_for(cfg: TrainConfig) -> Targets:
+    """The :class:`Targets` of a training config (a new instance): the family
+    ``cfg.targets`` names; else the family whose own option (:attr:`Targets.selected_by`,
+    e.g. ``--speed-aug``) the config sets; else :data:`DEFAULT_FAMILY`.
+
+    Raises:
+        UsageError: an unknown ``--targets`` family, listing the known ones, or one that
+            its own option selects (``--speed-aug``), naming that option.
+    """
+    from egospeedup.errors import UsageError
+
+    known = families()
+    name = cfg.targets
+    if name is None:
+        name = DEFAULT_FAMILY
+        for other in known:
+            opt = _load(other, known).selected_by
+            if opt is not None and getattr(cfg, _option_field(opt), None) is not None:
+                name = other
+                break
+    if name not in known:
+        raise UsageError(
+            f"unknown --targets {name!r}; expected one of {', '.join(known) or 'none'}"
+            + ("" if known else f" (no package declares {ENTRY_POINTS} entry points)")
+        )
+    cls = _load(name, known)
+    if cfg.targets is not None and cls.selected_by is not None:
+        raise UsageError(
+            f"--targets {name}: give {cls.selected_by} LO:HI instead; it selects the family "
+            "with its tempo range"
+        )
+    return cls(cfg)
