@@ -241,6 +241,7 @@ paper: install
 # is kept. `make arm-replay`: the bundled demonstrations replayed on the limited arm.
 ARM_ACCELS ?= 5 15
 ARM_TRIALS ?= 25
+PAPER_TASKS = $$($(PY) -c "import yaml; print(*yaml.safe_load(open('experiments/paper/config.yaml'))['tasks'])")
 TABLE1_TASKS = $$($(PY) -c "import yaml; c = yaml.safe_load(open('experiments/paper/config.yaml')); print(*[t for t in c['tasks'] if t not in c['beside']])")
 arm-sensitivity: install
 	for t in $(TABLE1_TASKS); do \
@@ -267,11 +268,10 @@ paper-dry: install
 # nothing to do.
 paper-smoke: install
 	@mkdir -p $(SMOKE)/data
-	$(BIN)/egospeedup collect --task block --robot-demos 3 --human-demos 10 --seed 0 -o $(SMOKE)/data/block
-	$(BIN)/egospeedup collect --task rope --robot-demos 3 --human-demos 10 --seed 0 -o $(SMOKE)/data/rope
-	$(BIN)/egospeedup collect --task rope_short --robot-demos 3 --human-demos 10 --seed 0 -o $(SMOKE)/data/rope_short
+	for t in $(PAPER_TASKS); do \
+	  $(BIN)/egospeedup collect --task $$t --robot-demos 3 --human-demos 10 --seed 0 -o $(SMOKE)/data/$$t || exit 1; done
 	$(SNAKE) --profile experiments/paper/profiles/local --config out=$(SMOKE)/runs data=$(SMOKE)/data \
-		'steps={block: 16, rope: 16, rope_short: 16}' 'seeds=[0]' trials=1 'methods=[paper,beyond,exec]'
+		steps_all=16 'seeds=[0]' trials=1 'methods=[paper,beyond,exec]'
 	$(SNAKE) --profile experiments/paper/profiles/local --config out=$(SMOKE)/runs data=$(SMOKE)/data \
-		'steps={block: 16, rope: 16, rope_short: 16}' 'seeds=[0]' trials=1 'methods=[paper,beyond,exec]' --dry-run \
+		steps_all=16 'seeds=[0]' trials=1 'methods=[paper,beyond,exec]' --dry-run \
 		| grep -q "Nothing to be done" && echo "paper-smoke: second run has nothing to do ($(SMOKE))"

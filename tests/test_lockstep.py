@@ -32,55 +32,70 @@ class _Rowwise:
         return out.reshape(len(hist), 1, self.horizon, self.action_dim)
 
 
-def test_a_round_waits_for_every_live_trial_and_a_trial_that_leaves():
-    net = _Rowwise()
-    sampler = BatchSampler(live=3)
-    got = {}
+def _run(sampler, body, n):
+    threads = []
+    for i in range(n):
 
-    def trial(i, plans):
-        me = type("Fork", (), {"trial": i, "sample_chunks": net.sample_chunks})()
-        for k in range(plans):
-            noise = torch.full((4, 2), float(10 * i + k))
-            got[(i, k)] = sampler.sample(me, np.full((2, 3), float(i)), noise)
-        sampler.leave()
+        def one(i=i):
+            sampler.wait_turn(i)
+            err = None
+            try:
+                body(i)
+            except Exception as exc:
+                err = exc
+            finally:
+                sampler.leave(i, err)
 
-    threads = [threading.Thread(target=trial, args=(i, p)) for i, p in ((0, 2), (1, 3), (2, 1))]
+        threads.append(threading.Thread(target=one))
     for t in threads:
         t.start()
+    sampler.start()
     for t in threads:
         t.join(timeout=10)
     assert not any(t.is_alive() for t in threads)
+
+
+def test_a_round_waits_for_every_live_trial_and_a_trial_that_leaves():
+    net = _Rowwise()
+    sampler = BatchSampler(3)
+    got, order = {}, []
+    plans = {0: 2, 1: 3, 2: 1}
+
+    def body(i):
+        me = type("Fork", (), {"trial": i, "model": net, "sample_chunks": net.sample_chunks})()
+        for k in range(plans[i]):
+            order.append(i)  # only the trial holding the turn runs
+            noise = torch.full((4, 2), float(10 * i + k))
+            got[(i, k)] = sampler.sample(me, np.full((2, 3), float(i)), noise)
+
+    _run(sampler, body, 3)
     assert sampler.rounds == [3, 2, 1]  # every live trial once per round; finished ones leave
+    assert order == [0, 1, 2, 0, 1, 1]
     for (i, k), chunk in got.items():
         np.testing.assert_array_equal(chunk, i + np.full((4, 2), 10.0 * i + k))
 
 
 def test_a_failing_forward_stops_every_waiting_trial():
     class Broken:
-        trial = 0
+        model = None
 
         def sample_chunks(self, *a):
             raise ValueError("boom")
 
-    sampler = BatchSampler(live=2)
+    sampler = BatchSampler(2)
     errors = []
 
-    def trial(i):
+    def body(i):
         me = Broken()
         me.trial = i
         try:
             sampler.sample(me, np.zeros((2, 3)), torch.zeros(4, 2))
         except Exception as exc:
             errors.append(type(exc).__name__)
-        finally:
-            sampler.leave()
 
-    threads = [threading.Thread(target=trial, args=(i,)) for i in range(2)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(timeout=10)
-    assert sorted(errors) == ["RuntimeError", "ValueError"]
+    _run(sampler, body, 2)
+    assert sorted(errors) == ["RuntimeError", "RuntimeError"]
+    assert isinstance(sampler._error, ValueError)
 
 
 @pytest.mark.skipif(not NOMINAL.is_dir(), reason="the shipped Block policies")

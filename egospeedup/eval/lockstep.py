@@ -5,11 +5,12 @@ own simulation (:class:`egospeedup.sim.env.UR5eEnv`) and its own fork of the pol
 (:meth:`egospeedup.policy.policy.Policy.fork`: its execution state and sampling
 generator). The trial loop is :func:`egospeedup.eval.rollout.rollout`, unchanged. When a
 trial needs a plan it draws its noise from its own generator, exactly as it would alone,
-and hands its observation history to the :class:`BatchSampler` of its policy; once every
-trial still running is waiting for a plan, the sampler predicts all their chunks in one
-forward of the network and each trial goes on. So the network runs once per round of
-plans instead of once per trial, and MuJoCo, which releases the GIL while it steps,
-steps the threads' simulations side by side.
+and hands its observation history to the batch's :class:`BatchSampler`; once every trial
+still running is waiting for a plan, the sampler predicts all their chunks in one
+forward per network and each trial goes on. So the network runs once per round of plans
+instead of once per trial. Only one trial's thread runs at a time (the turn passes at
+each plan): threads that ran side by side would contend for the interpreter at every
+physics step, which measured slower than one trial at a time.
 
 What a trial does depends only on its own simulation, observations and noise, never on
 the other trials or on how many run together, up to the float rounding of a batched
@@ -30,69 +31,104 @@ from egospeedup.eval.stats import ClosedLoopTrial
 
 
 class BatchSampler:
-    """The plans of ``live`` trials of one network, predicted a round at a time.
+    """The trials of one batch, run one at a time, and their plans, a round at a time.
 
-    :meth:`sample` blocks its trial's thread until every trial still running has asked
-    (or ended: :meth:`leave`); the last to ask runs one forward for all of them
-    (:meth:`egospeedup.policy.policy.Policy.sample_chunks` with each trial's own noise),
-    in the order of the trials' indices, and wakes the others.
+    Each trial runs in a thread, but only the one holding the turn runs (no two
+    simulations contend for the interpreter): a trial runs until it needs a plan
+    (:meth:`sample`) or ends (:meth:`leave`), then hands the turn to the next trial that
+    can go on. When every trial still running waits for a plan, one forward per network
+    predicts all of their chunks (:meth:`egospeedup.policy.policy.Policy.sample_chunks`
+    with each trial's own noise, in the order of the trials' indices) and the trials go
+    on in turn.
 
     Args:
-        live: the number of trials that will ask.
+        trials: the number of trials (indices 0 .. trials - 1).
 
     Attributes:
         rounds: the size of every forward run (for the benchmark).
     """
 
-    def __init__(self, live: int) -> None:
-        self._cv = threading.Condition()
-        self._live = int(live)
+    def __init__(self, trials: int) -> None:
+        self._turn = [threading.Event() for _ in range(trials)]
+        self._state = ["ready"] * trials  # ready, waiting (for a plan) or done
         self._asks: dict[int, tuple[object, np.ndarray, torch.Tensor]] = {}
         self._answers: dict[int, np.ndarray] = {}
         self._error: BaseException | None = None
         self.rounds: list[int] = []
 
+    @property
+    def error(self) -> BaseException | None:
+        """What stopped the batch: the first trial's or forward's exception."""
+        return self._error
+
+    def start(self) -> None:
+        """Give the first trial the turn (the threads wait in :meth:`wait_turn`)."""
+        self._pass(-1)
+
+    def wait_turn(self, trial: int) -> None:
+        """Block until ``trial`` holds the turn."""
+        self._turn[trial].wait()
+        self._turn[trial].clear()
+
     def sample(self, policy, history: np.ndarray, noise: torch.Tensor) -> np.ndarray:
         """The (H, A) chunk of ``policy`` (a fork with ``trial`` set) for its (S, D)
-        history, from its (H, A) ``noise``."""
+        history, from its (H, A) ``noise``; the turn passes on meanwhile."""
         tid = policy.trial
-        with self._cv:
-            if self._error is not None:
-                raise RuntimeError("another trial of the batch failed") from self._error
-            self._asks[tid] = (policy, history, noise)
-            if len(self._asks) >= self._live:
-                self._run()
-            else:
-                self._cv.wait_for(lambda: tid in self._answers or self._error is not None)
-            if tid not in self._answers:
-                raise RuntimeError("another trial of the batch failed") from self._error
-            return self._answers.pop(tid)
+        self._asks[tid] = (policy, history, noise)
+        self._state[tid] = "waiting"
+        self._pass(tid)
+        self.wait_turn(tid)
+        if tid not in self._answers:
+            raise RuntimeError("another trial of the batch failed") from self._error
+        return self._answers.pop(tid)
 
-    def leave(self) -> None:
-        """A trial has ended: the round no longer waits for it."""
-        with self._cv:
-            self._live -= 1
-            if self._asks and len(self._asks) >= self._live and self._error is None:
-                self._run()
+    def leave(self, trial: int, error: BaseException | None = None) -> None:
+        """``trial`` has ended (or failed with ``error``): the turn passes on."""
+        self._state[trial] = "done"
+        if error is not None and self._error is None:
+            self._error = error
+        self._pass(trial)
+
+    def _pass(self, trial: int) -> None:
+        """Hand the turn to the next trial after ``trial`` that can run; where none can,
+        run the round's forwards first."""
+        nxt = self._next_ready(trial)
+        if nxt is None and self._asks:
+            self._run()
+            nxt = self._next_ready(-1)
+        if nxt is not None:
+            self._turn[nxt].set()
+
+    def _next_ready(self, trial: int) -> int | None:
+        n = len(self._state)
+        for k in range(1, n + 1):
+            j = (trial + k) % n
+            if self._state[j] == "ready":
+                return j
+        return None
 
     def _run(self) -> None:
-        """One forward for every waiting trial (the lock is held)."""
+        """One forward per network for every waiting trial; they are ready again."""
         ids = sorted(self._asks)
-        first = self._asks[ids[0]][0]
-        hist = np.stack([self._asks[i][1] for i in ids])
-        noise = torch.stack([self._asks[i][2] for i in ids])
-        try:
-            chunks = first.sample_chunks(hist, 1, None, noise)[:, 0]
-        except BaseException as exc:
-            self._error = exc
-            self._asks.clear()
-            self._cv.notify_all()
-            raise
-        for k, i in enumerate(ids):
-            self._answers[i] = chunks[k]
+        if self._error is None:
+            by_net: dict[int, list[int]] = {}
+            for i in ids:
+                by_net.setdefault(id(self._asks[i][0].model), []).append(i)
+            try:
+                for group in by_net.values():
+                    first = self._asks[group[0]][0]
+                    hist = np.stack([self._asks[i][1] for i in group])
+                    noise = torch.stack([self._asks[i][2] for i in group])
+                    chunks = first.sample_chunks(hist, 1, None, noise)[:, 0]
+                    for k, i in enumerate(group):
+                        self._answers[i] = chunks[k]
+                    self.rounds.append(len(group))
+            except BaseException as exc:  # every waiting trial raises it in its thread
+                self._error = exc
+                self._answers.clear()
+        for i in ids:
+            self._state[i] = "ready"
         self._asks.clear()
-        self.rounds.append(len(ids))
-        self._cv.notify_all()
 
 
 def run_lockstep(
@@ -120,17 +156,17 @@ def run_lockstep(
 
     while len(envs) < len(specs):
         envs.append(make_env())
-    groups: dict[tuple[int, int], list[int]] = {}
-    for i, spec in enumerate(specs):
-        groups.setdefault((spec.run, spec.member), []).append(i)
-    samplers = {key: BatchSampler(len(idx)) for key, idx in groups.items()}
+    sampler = BatchSampler(len(specs))
+    count: dict[tuple[int, int], int] = {}
+    for spec in specs:
+        count[(spec.run, spec.member)] = count.get((spec.run, spec.member), 0) + 1
     forks: list[object] = []
     for i, spec in enumerate(specs):
         base = policies[spec.run][spec.member]
         if isinstance(base, Policy):
-            twin = base.fork(samplers[(spec.run, spec.member)])
+            twin = base.fork(sampler)
             twin.trial = i
-        elif len(groups[(spec.run, spec.member)]) > 1:
+        elif count[(spec.run, spec.member)] > 1:
             raise ValueError(
                 "a policy that is not the tool's runs one trial at a time; lockstep needs "
                 "one policy object per trial or the tool's Policy"
@@ -142,21 +178,22 @@ def run_lockstep(
     errors: list[BaseException] = []
 
     def one(i: int) -> None:
-        spec = specs[i]
+        sampler.wait_turn(i)
+        err = None
         try:
-            results[i] = rollout(forks[i], envs[i], spec)
+            results[i] = rollout(forks[i], envs[i], specs[i])
         except BaseException as exc:
+            err = exc
             errors.append(exc)
         finally:
-            samplers[(spec.run, spec.member)].leave()
+            sampler.leave(i, err)
 
     threads = [threading.Thread(target=one, args=(i,), daemon=True) for i in range(len(specs))]
     for t in threads:
         t.start()
+    sampler.start()
     for t in threads:
         t.join()
     if errors:
-        first = next((e for e in errors if not isinstance(e, RuntimeError)), errors[0])
-        raise first
-    rounds = [n for s in samplers.values() for n in s.rounds]
-    return [r for r in results if r is not None], rounds
+        raise sampler.error or errors[0]
+    return [r for r in results if r is not None], sampler.rounds

@@ -13,6 +13,7 @@ steps:
   block: 6000
   rope: 12000
   rope_short: 12000      # Rope's rope, Rope's budget
+# (steps_all: N on the command line gives every task the budget N: make paper-smoke's 16)
 seeds: [0, 1]            # training seeds, each policy its own job
 trials: 50               # held-out configurations per training seed
 eval_workers: 2          # worker processes of one evaluation (its threads)
