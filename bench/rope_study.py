@@ -74,8 +74,12 @@ def bending_stiffness(bend_length_cm: float) -> float:
     return w * (bend_length_cm / 100.0) ** 3
 
 
+PARAMS = ("reach", "bend_length", "table_friction", "damping")
+"""A rope variant's parameters (``damping``: the joints' viscous damping, None the task's)."""
+
+
 def variant_key(v: dict) -> tuple:
-    return (v["reach"], v["bend_length"], v["table_friction"])
+    return tuple(v.get(k) for k in PARAMS)
 
 
 def variant_label(v: dict, varying: set[str]) -> str:
@@ -86,6 +90,9 @@ def variant_label(v: dict, varying: set[str]) -> str:
     if "table_friction" in varying:
         mu = v["table_friction"]
         parts.append(f"mu = {'0.8 (task)' if mu is None else f'{mu:g}'}")
+    if "damping" in varying:
+        d = v.get("damping")
+        parts.append(f"damping {'0.002 (task)' if d is None else f'{d:g}'}")
     return ", ".join(parts)
 
 
@@ -99,6 +106,7 @@ def _env(variant: dict):
             drag_reach=variant["reach"],
             bending_stiffness=bending_stiffness(variant["bend_length"]),
             table_friction=variant["table_friction"],
+            **({} if variant.get("damping") is None else {"joint_damping": variant["damping"]}),
         )
         _ENVS[key] = UR5eEnv(task)
     return _ENVS[key]
@@ -140,6 +148,9 @@ def one_config(variant: dict, i: int, tempos, ends, ramp: int) -> list[dict]:
     curve = env.task.curve_points(cfg)
     ep = run_robot_demo(env, cfg, rng)
     key = env.task.motion_key()
+    if len(ep.obs.get(key, ())) == 0:  # the demonstration ended before its first step
+        return [{**variant, "bending_stiffness": env.task.bending_stiffness, "config": i,
+                 "demo_success": False, "tempo": None, "end": None, "success": None}]  # fmt: skip
     kp0 = ep.obs[key][0].reshape(-1, 3)
     base = {**variant, "bending_stiffness": env.task.bending_stiffness, "config": i,
             "configured_straightness": float(np.linalg.norm(curve[-1] - curve[0])) / ROPE_LENGTH,
@@ -169,12 +180,10 @@ def _variants(rows: list[dict]) -> tuple[list[dict], set[str]]:
     """The study's variants in order, and which of their parameters vary."""
     seen: dict = {}
     for r in rows:
-        seen.setdefault(
-            variant_key(r), {k: r[k] for k in ("reach", "bend_length", "table_friction")}
-        )
-    keys = sorted(seen, key=lambda k: (k[0], k[1], -1.0 if k[2] is None else k[2]))
+        seen.setdefault(variant_key(r), {k: r.get(k) for k in PARAMS})
+    keys = sorted(seen, key=lambda k: tuple(-1.0 if x is None else x for x in k))
     vs = [seen[k] for k in keys]
-    varying = {n for n in ("reach", "bend_length", "table_friction") if len({v[n] for v in vs}) > 1}
+    varying = {n for n in PARAMS if len({v[n] for v in vs}) > 1}
     return vs, varying
 
 
@@ -288,7 +297,8 @@ def read_trials(path: Path) -> list[dict]:
                    "demo_success": r["demo_success"] == "True",
                    "straightness": float(r["straightness"]),
                    "bend_length": float(r.get("bend_length") or 0.0),
-                   "table_friction": _opt_float(r.get("table_friction") or "")}  # fmt: skip
+                   "table_friction": _opt_float(r.get("table_friction") or ""),
+                   "damping": _opt_float(r.get("damping") or "")}  # fmt: skip
             for k in ("configured_straightness", "start_straightness"):
                 if r.get(k):
                     row[k] = float(r[k])
@@ -328,8 +338,9 @@ def plot(path: Path, rows: list[dict], tempos, ends) -> None:
         ax.set_xticks(list(tempos), [f"{v:g}x" for v in tempos])
         ax.set_xlabel("replay tempo")
     axes[1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
-    what = {"reach": "drag reach", "bend_length": "bending length", "table_friction": "friction"}
-    by = [what[k] for k in ("reach", "bend_length", "table_friction") if k in varying]
+    what = {"reach": "drag reach", "bend_length": "bending length", "table_friction": "friction",
+            "damping": "joint damping"}  # fmt: skip
+    by = [what[k] for k in PARAMS if k in varying]
     fig.suptitle(f"Rope: demonstrator replays by {', '.join(by or ['drag reach'])} and tempo")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -356,6 +367,8 @@ def main() -> None:
                     help="bending lengths c in cm (0: the task's chain)")  # fmt: skip
     ap.add_argument("--table-friction", type=_friction, nargs="+", default=[None],
                     help="rope-on-table sliding friction ('task': the task's 0.8)")  # fmt: skip
+    ap.add_argument("--damping", type=_friction, nargs="+", default=[None],
+                    help="the rope joints' viscous damping, N m s/rad ('task': 0.002)")  # fmt: skip
     ap.add_argument("--tempo", type=float, nargs="+", default=list(TEMPOS))
     ap.add_argument("--ends", nargs="+", choices=ENDS, default=list(ENDS))
     ap.add_argument("--ramp", type=int, default=5, help="recorded steps of the decelerating end")
@@ -375,8 +388,9 @@ def main() -> None:
         return
     if any(c < 0 or not np.isfinite(c) for c in args.bend_length):
         ap.error(f"--bend-length: expected lengths >= 0 cm, got {args.bend_length}")
-    variants = [{"reach": r, "bend_length": c, "table_friction": mu}
-                for r in args.reach for c in args.bend_length for mu in args.table_friction]  # fmt: skip
+    variants = [{"reach": r, "bend_length": c, "table_friction": mu, "damping": d}
+                for r in args.reach for c in args.bend_length for mu in args.table_friction
+                for d in args.damping]  # fmt: skip
     t0 = time.perf_counter()
     jobs = [(v, i) for v in variants for i in range(args.configs)]
     with ProcessPoolExecutor(args.workers) as pool:
@@ -387,7 +401,7 @@ def main() -> None:
                       flush=True)  # fmt: skip
         rows = [row for f in futures for row in f.result()]
     args.output.mkdir(parents=True, exist_ok=True)
-    fields = ["reach", "bend_length", "bending_stiffness", "table_friction", "config",
+    fields = ["reach", "bend_length", "bending_stiffness", "table_friction", "damping", "config",
               "configured_straightness", "start_straightness", "demo_success",
               "demo_straightness", "tempo", "end", "success", "failure", "straightness",
               "peak_tcp_speed"]  # fmt: skip

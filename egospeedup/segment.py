@@ -170,6 +170,23 @@ def plan_segmentation(
     return SegmentPlan(gi, "motion", arm, skip, fallback=onset == "auto")
 
 
+def _segmentable(robot_path: Path, data) -> list[str]:
+    """The episodes of ``/data``, in natural order, each with its actions.
+
+    Raises:
+        InputError: no episodes, or one without ``actions``.
+    """
+    names = episode_names(data)
+    if not names:
+        raise InputError(robot_path, "/data", "holds no episodes")
+    for name in names:
+        if "actions" not in data[name]:
+            raise InputError(
+                robot_path, f"episode {name!r}", "has no 'actions' dataset; expected actions (T, A)"
+            )
+    return names
+
+
 def segment_file(
     robot_path: str | Path,
     *,
@@ -193,16 +210,7 @@ def segment_file(
     out: dict[str, np.ndarray] = {}
     with open_robot_file(robot_path) as f:
         data = f["data"]
-        names = episode_names(data)
-        if not names:
-            raise InputError(robot_path, "/data", "holds no episodes")
-        for name in names:
-            if "actions" not in data[name]:
-                raise InputError(
-                    robot_path,
-                    f"episode {name!r}",
-                    "has no 'actions' dataset; expected actions (T, A)",
-                )
+        names = _segmentable(robot_path, data)
         plan = plan_segmentation(
             robot_path, data, names[0], object_key=object_key, gripper=gripper, onset=onset
         )
@@ -356,9 +364,7 @@ def segment_schema_file(
     out: dict[str, np.ndarray] = {}
     with open_robot_file(robot_path) as f:
         data = f["data"]
-        names = episode_names(data)
-        if not names:
-            raise InputError(robot_path, "/data", "holds no episodes")
+        names = _segmentable(robot_path, data)
         plan = plan_segmentation(
             robot_path,
             data,

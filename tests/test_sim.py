@@ -399,3 +399,16 @@ def test_the_bundled_data_is_what_each_task_declares():
         index = read_robot_index(root / name / "robot.h5")
         assert len(index.names) == robot and index.env_name == name
         assert len(read_phase_table(root / name / "human.csv").demos) == human
+
+
+def test_rope_variants_refuse_unphysical_parameters():
+    """The replay study's rope parameters: a negative damping, stiffness or friction is
+    refused in one line; the task's own damping is the default."""
+    from egospeedup.sim.tasks.rope import ROPE_JOINT_DAMPING, RopeTask
+
+    assert RopeTask().joint_damping == ROPE_JOINT_DAMPING == 0.002
+    for kw in ({"joint_damping": -1e-3}, {"bending_stiffness": -1.0}, {"table_friction": -0.1}):
+        with pytest.raises(ValueError, match=f"{next(iter(kw))} must be finite and >= 0"):
+            RopeTask(**kw)
+    with pytest.raises(ValueError, match="joint_damping"):
+        RopeTask(joint_damping=float("nan"))

@@ -35,6 +35,9 @@ ROPE_SEG_LEN = 0.03
 ROPE_RADIUS = 0.008
 ROPE_LENGTH = ROPE_SEGMENTS * ROPE_SEG_LEN
 ROPE_SEG_MASS = 0.008
+ROPE_JOINT_DAMPING = 0.002
+"""Viscous damping of each joint between segments (N m s / rad): a bending resistance
+that grows with the bending speed (docs/simulation.md: what it does at speed)."""
 """kg per segment: 0.27 kg/m."""
 STRAIGHT_FRACTION = 0.85
 """Success threshold: end-to-end distance / rope length."""
@@ -92,6 +95,7 @@ class RopeTask(Task):
         drag_reach: float | None = None,
         bending_stiffness: float = 0.0,
         table_friction: float | None = None,
+        joint_damping: float = ROPE_JOINT_DAMPING,
     ) -> None:
         """Variants of the rope for the replay study of ``bench/rope_study.py``; the
         defaults are the task's.
@@ -109,16 +113,20 @@ class RopeTask(Task):
           combination; the pair keeps its torsional and rolling terms). Given, each rope segment meets the table through an explicit
           contact pair with this coefficient, and only there: the fingers and the rest
           of the scene keep theirs.
+        - ``joint_damping``: the viscous damping of each joint between segments
+          (N m s / rad; :data:`ROPE_JOINT_DAMPING` the task's).
         """
         for name, v in (
             ("bending_stiffness", bending_stiffness),
             ("table_friction", table_friction),
+            ("joint_damping", joint_damping),
         ):
             if v is not None and not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"RopeTask: {name} must be finite and >= 0, got {v}")
         self.drag_reach = self.default_drag_reach if drag_reach is None else drag_reach
         self.bending_stiffness = float(bending_stiffness)
         self.table_friction = table_friction
+        self.joint_damping = float(joint_damping)
 
     def add_objects(self, spec: mujoco.MjSpec) -> None:
         import mujoco
@@ -134,7 +142,7 @@ class RopeTask(Task):
                 b.add_joint(
                     name=f"rope_j{i}",
                     type=mujoco.mjtJoint.mjJNT_BALL,
-                    damping=0.002,
+                    damping=self.joint_damping,
                     stiffness=self.bending_stiffness / ROPE_SEG_LEN,
                     armature=1e-5,
                     frictionloss=1e-4,

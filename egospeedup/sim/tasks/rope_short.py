@@ -17,6 +17,12 @@ replayed faster, straighten the rope more often: at 0.9 L, 69 of 100 slow demons
 straighten it, the same paths at 4x 87 (18 of the 31 failures rescued, none of the 69
 successes lost); a limp elastic rod (bending length 2 cm) gains as well (76 to 87).
 Frozen before any policy was trained on it.
+
+A sensitivity case, not evidence that speed straightens a rope: the gain comes from the
+rope joints' viscous damping (:data:`~egospeedup.sim.tasks.rope.ROPE_JOINT_DAMPING`, a
+bending resistance that grows with speed) at one unsourced value; without damping the
+faster replays end more bent, at four times it the slow drag succeeds already
+(``runs/rope_study/damping/``, docs/simulation.md "Joint damping").
 """
 
 from __future__ import annotations
