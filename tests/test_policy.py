@@ -512,3 +512,16 @@ def test_a_checkpoint_saved_twice_has_the_same_bytes(tmp_path):
     save_checkpoint(tmp_path / "a.pt", state)
     save_checkpoint(tmp_path / "other_name.pt", state)
     assert (tmp_path / "a.pt").read_bytes() == (tmp_path / "other_name.pt").read_bytes()
+
+
+def test_an_exported_config_names_no_machines_folders(tmp_path):
+    from egospeedup.policy.checkpoint import project_relative
+
+    root = tmp_path / "proj"
+    cfg = {"data": {"path": f"{root}/runs/a.h5"}, "argv": ["x", f"{root}/runs/p", "-o", "/else/q"],
+           "n": 3}  # fmt: skip
+    assert project_relative(cfg, root) == {
+        "data": {"path": "runs/a.h5"},
+        "argv": ["x", "runs/p", "-o", "/else/q"],
+        "n": 3,
+    }

@@ -13,7 +13,6 @@ and :func:`read_run_config`; neither imports the other.
 
 from __future__ import annotations
 
-import contextlib
 import json
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -216,6 +215,20 @@ INFERENCE_KEYS = ("ema", "obs_norm", "act_norm", "step", "config", "meta")
 the normalisers, the step trained, the config and meta."""
 
 
+def project_relative(value, root: Path | None = None):
+    """``value`` (JSON: dicts, lists, strings) with every absolute path under ``root``
+    (default: the working directory, the project) made relative to it, inside strings
+    too (an argv, a path): a shipped copy names no machine's folders."""
+    root_s = str((root or Path.cwd()).resolve()) + "/"
+    if isinstance(value, dict):
+        return {k: project_relative(v, root) for k, v in value.items()}
+    if isinstance(value, list):
+        return [project_relative(v, root) for v in value]
+    if isinstance(value, str):
+        return value.replace(root_s, "")
+    return value
+
+
 def export_policy(run_dir: str | Path, out_dir: str | Path) -> Path:
     """Write an inference-only copy of a run: ``config.json`` as it is, and a
     ``checkpoint.pt`` with :data:`INFERENCE_KEYS` only (about a third of the full one; no
@@ -238,11 +251,7 @@ def export_policy(run_dir: str | Path, out_dir: str | Path) -> Path:
     slim = {k: ck[k] for k in INFERENCE_KEYS}
     slim["exported_from"] = sha256_file(src)
     out_dir.mkdir(parents=True, exist_ok=True)
-    config = json.loads((run_dir / CONFIG).read_text(encoding="utf-8"))
-    data = config.get("data") or {}
-    if isinstance(data.get("path"), str):  # a shipped copy names no machine's folders
-        with contextlib.suppress(ValueError):
-            data["path"] = str(Path(data["path"]).resolve().relative_to(Path.cwd().resolve()))
+    config = project_relative(json.loads((run_dir / CONFIG).read_text(encoding="utf-8")))
     with atomic_output(out_dir / CONFIG) as tmp:
         tmp.write_text(json.dumps(config, indent=2) + "\n", encoding="utf-8")
     save_checkpoint(out_dir / CHECKPOINT, slim)
