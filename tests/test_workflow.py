@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -202,6 +203,19 @@ def test_labels_already_there_need_no_proxy(tmp_path):
     counts = job_counts(r.stdout + r.stderr)
     assert "proxy" not in counts and "labels" not in counts, counts
     assert counts["retime"] == 1 and counts["train"] == 2 and counts["evaluate"] == 1
+
+
+def test_a_tempo_table_is_made_again_over_a_stale_sidecar(tmp_path):
+    """A tempo table whose CSV is gone but whose provenance sidecar stayed (a run cleared by
+    Snakemake, a file deleted by hand) is made again: the rule declares both files, so the
+    command never meets a sidecar it would refuse to replace."""
+    (tmp_path / "block").mkdir()
+    stale = tmp_path / "block" / "tempo.csv.json"
+    stale.write_text("{}")
+    r = snake(str(tmp_path / "block" / "tempo.csv"), "--cores", "1", "--config", f"out={tmp_path}")
+    assert r.returncode == 0, r.stderr + r.stdout
+    assert (tmp_path / "block" / "tempo.csv").is_file()
+    assert json.loads(stale.read_text())["command"] == "tempo"
 
 
 def test_an_unknown_method_in_the_config_is_one_line(tmp_path):
