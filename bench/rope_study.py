@@ -61,6 +61,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from egospeedup.sim.tasks import rope as R  # constants only: no MuJoCo
+
+TASK_MASS = R.ROPE_SEG_MASS / R.ROPE_SEG_LEN
+"""The task's rope mass per length (kg/m)."""
+
 REACHES = (0.8, 0.9, 0.95, 1.02)
 """Below 1 the rope is never pulled taut along the drag: it can straighten only if its own
 motion carries the far end away (success needs 0.85); 1.02 is the task's (just past taut)."""
@@ -77,9 +82,7 @@ def bending_stiffness(bend_length_cm: float, mass_per_length: float | None = Non
     """Flexural rigidity EI (N m^2) of a rope with bending length c (cm), from Peirce's
     cantilever relation EI = w c^3, w the rope's weight per length (N/m): the task's
     (0.27 kg/m) unless ``mass_per_length`` (kg/m) is given."""
-    from egospeedup.sim.tasks.rope import ROPE_SEG_LEN, ROPE_SEG_MASS
-
-    m = ROPE_SEG_MASS / ROPE_SEG_LEN if mass_per_length is None else mass_per_length
+    m = TASK_MASS if mass_per_length is None else mass_per_length
     return m * GRAVITY * (bend_length_cm / 100.0) ** 3
 
 
@@ -105,13 +108,13 @@ def variant_label(v: dict, varying: set[str]) -> str:
         parts.append(f"mu = {'0.8 (task)' if mu is None else f'{mu:g}'}")
     if "damping" in varying:
         d = v.get("damping")
-        parts.append(f"damping {'0.002 (task)' if d is None else f'{d:g}'}")
+        parts.append(f"damping {f'{R.ROPE_JOINT_DAMPING:g} (task)' if d is None else f'{d:g}'}")
     if "mass" in varying:
         m = v.get("mass")
-        parts.append(f"{'0.27 (task)' if m is None else f'{m:g}'} kg/m")
+        parts.append(f"{f'{TASK_MASS:.2f} (task)' if m is None else f'{m:g}'} kg/m")
     if "height" in varying:
         h = v.get("height")
-        parts.append(f"arc {'0.25 (task)' if h is None else f'{h:g}'} m")
+        parts.append(f"arc {f'{R.SWING_HEIGHT:g} (task)' if h is None else f'{h:g}'} m")
     return ", ".join(parts)
 
 
@@ -140,11 +143,10 @@ def combine(dirs: list[Path], configs: int) -> list[dict]:
 
 def _env(variant: dict):
     from egospeedup.sim.env import UR5eEnv
-    from egospeedup.sim.tasks.rope import RopeTask
 
     key = variant_key(variant)
     if key not in _ENVS:
-        task = RopeTask(
+        task = R.RopeTask(
             drag_reach=variant["reach"],
             bending_stiffness=bending_stiffness(variant["bend_length"], variant.get("mass")),
             table_friction=variant["table_friction"],
@@ -185,7 +187,6 @@ def one_config(variant: dict, i: int, tempos, ends, ramp: int) -> list[dict]:
     from egospeedup.segment import SegmentationError, object_points, segment_events
     from egospeedup.sim import constants as C
     from egospeedup.sim.demos import run_robot_demo
-    from egospeedup.sim.tasks.rope import ROPE_LENGTH
 
     env = _env(variant)
     rng = np.random.default_rng(np.random.SeedSequence([SEED_KEY, i]))
@@ -198,10 +199,10 @@ def one_config(variant: dict, i: int, tempos, ends, ramp: int) -> list[dict]:
                  "demo_success": False, "tempo": None, "end": None, "success": None}]  # fmt: skip
     kp0 = ep.obs[key][0].reshape(-1, 3)
     base = {**variant, "bending_stiffness": env.task.bending_stiffness, "config": i,
-            "configured_straightness": float(np.linalg.norm(curve[-1] - curve[0])) / ROPE_LENGTH,
-            "start_straightness": float(np.linalg.norm(kp0[-1, :2] - kp0[0, :2])) / ROPE_LENGTH,
+            "configured_straightness": float(np.linalg.norm(curve[-1] - curve[0])) / R.ROPE_LENGTH,
+            "start_straightness": float(np.linalg.norm(kp0[-1, :2] - kp0[0, :2])) / R.ROPE_LENGTH,
             "demo_success": bool(ep.success),
-            "demo_straightness": env.task.end_to_end(env.data) / ROPE_LENGTH}  # fmt: skip
+            "demo_straightness": env.task.end_to_end(env.data) / R.ROPE_LENGTH}  # fmt: skip
     try:
         b = segment_events(ep.actions[:, -1], object_points(key, ep.obs[key]),
                            C.GRIPPER_CLOSED_THRESHOLD)  # fmt: skip
@@ -216,7 +217,7 @@ def one_config(variant: dict, i: int, tempos, ends, ramp: int) -> list[dict]:
             r = replay_episode(env, ep.actions, tempo, ep.states[0], f"demo_{i}")
             rows.append({**base, "tempo": v, "end": end, "success": bool(r.success),
                          "failure": r.failure,
-                         "straightness": env.task.end_to_end(env.data) / ROPE_LENGTH,
+                         "straightness": env.task.end_to_end(env.data) / R.ROPE_LENGTH,
                          "peak_tcp_speed": r.peak_tcp_speed})  # fmt: skip
     return rows
 
@@ -432,7 +433,6 @@ _friction, _positive = _task_or(strict=False), _task_or(strict=True)
 
 
 def main() -> None:
-    from egospeedup.sim.tasks.rope import MOTIONS
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--output", type=Path, required=True)
@@ -443,12 +443,12 @@ def main() -> None:
     ap.add_argument("--table-friction", type=_friction, nargs="+", default=[None],
                     help="rope-on-table sliding friction ('task': the task's 0.8)")  # fmt: skip
     ap.add_argument("--damping", type=_friction, nargs="+", default=[None],
-                    help="the rope joints' viscous damping, N m s/rad ('task': 0.002)")  # fmt: skip
+                    help=f"the rope joints' viscous damping, N m s/rad ('task': {R.ROPE_JOINT_DAMPING:g})")  # fmt: skip
     ap.add_argument("--mass", type=_positive, nargs="+", default=[None],
-                    help="the rope's mass per length, kg/m ('task': 0.27)")  # fmt: skip
+                    help=f"the rope's mass per length, kg/m ('task': {TASK_MASS:.2f})")  # fmt: skip
     ap.add_argument("--swing-height", type=_positive, nargs="+", default=[None],
-                    help="top of the swing's arc, m ('task': 0.25)")  # fmt: skip
-    ap.add_argument("--motion", nargs="+", choices=MOTIONS, default=["drag"],
+                    help=f"top of the swing's arc, m ('task': {R.SWING_HEIGHT:g})")  # fmt: skip
+    ap.add_argument("--motion", nargs="+", choices=R.MOTIONS, default=["drag"],
                     help="how the demonstrator straightens it: drag (the task's) or swing")  # fmt: skip
     ap.add_argument("--tempo", type=float, nargs="+", default=list(TEMPOS))
     ap.add_argument("--ends", nargs="+", choices=ENDS, default=list(ENDS))

@@ -207,8 +207,8 @@ def test_labels_already_there_need_no_proxy(tmp_path):
 
 def test_a_tempo_table_is_made_again_over_a_stale_sidecar(tmp_path):
     """A tempo table whose CSV is gone but whose provenance sidecar stayed (a run cleared by
-    Snakemake, a file deleted by hand) is made again: the rule declares both files, so the
-    command never meets a sidecar it would refuse to replace."""
+    Snakemake, a file deleted by hand) is made again: the workflow owns its outputs and
+    passes --force, where the command alone would refuse to replace the sidecar."""
     (tmp_path / "block").mkdir()
     stale = tmp_path / "block" / "tempo.csv.json"
     stale.write_text("{}")

@@ -302,18 +302,13 @@ class RopeTask(Task):
         away /= np.linalg.norm(away) + 1e-9
         goal = far + away * (ROPE_LENGTH * self.drag_reach)
         z_grasp, z_pre, z_drag = 0.019, 0.08, 0.05
-        if self.motion == "swing":
-            mid = 0.5 * (g[:2] + goal)
-            straighten = [
-                Waypoint((g[0], g[1], z_drag), yaw, 1.0, "carry", 0.02, 2),
-                Waypoint((mid[0], mid[1], self.swing_height), yaw, 1.0, "free", 0.05, 2),
-                Waypoint((goal[0], goal[1], z_drag), yaw, 1.0, "free", 0.05, 2),
-            ]
-        else:
-            straighten = [
-                Waypoint((g[0], g[1], z_drag), yaw, 1.0, "carry", 0.02, 2),
-                Waypoint((goal[0], goal[1], z_drag), yaw, 1.0, "free", 0.05, 2),
-            ]
+        mid = 0.5 * (g[:2] + goal)
+        arc = [Waypoint((mid[0], mid[1], self.swing_height), yaw, 1.0, "free", 0.05, 2)]
+        straighten = [
+            Waypoint((g[0], g[1], z_drag), yaw, 1.0, "carry", 0.02, 2),
+            *(arc if self.motion == "swing" else []),
+            Waypoint((goal[0], goal[1], z_drag), yaw, 1.0, "free", 0.05, 2),
+        ]
         return [
             Waypoint((g[0], g[1], z_pre), yaw, 0.0, "free", 0.02, 0),
             Waypoint((g[0], g[1], z_grasp), yaw, 0.0, "precise", 0.004, 0),
