@@ -81,7 +81,7 @@ _ENVS: dict = {}
 def bending_stiffness(bend_length_cm: float, mass_per_length: float | None = None) -> float:
     """Flexural rigidity EI (N m^2) of a rope with bending length c (cm), from Peirce's
     cantilever relation EI = w c^3, w the rope's weight per length (N/m): the task's
-    (0.27 kg/m) unless ``mass_per_length`` (kg/m) is given."""
+    (:data:`TASK_MASS`) unless ``mass_per_length`` (kg/m) is given."""
     m = TASK_MASS if mass_per_length is None else mass_per_length
     return m * GRAVITY * (bend_length_cm / 100.0) ** 3
 
@@ -433,7 +433,6 @@ _friction, _positive = _task_or(strict=False), _task_or(strict=True)
 
 
 def main() -> None:
-
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--output", type=Path, required=True)
     ap.add_argument("--configs", type=int, default=20)
