@@ -1,14 +1,22 @@
 """Benchmark: closed-loop evaluation at the cost of its physics (``eval --lockstep N``).
 
-On one worker process: closed-loop trials of a policy at lockstep 1, 8, 32 and 100 (one
-batched forward per round of plans) in wall seconds per simulated second, their ratio to
-the open loop, trials per second, and how many trials kept the outcome and the step
-count of lockstep 1. The open loop is the physics and the servo alone on the same
-simulated seconds: the actions the lockstep-1 trials sent, replayed into the simulation
-without the policy (the reference of the ratio); the replay of the bundled
-demonstrations is printed beside it (other motions: their physics costs differently).
+For each lockstep size N, the trials of a policy run closed loop on W worker processes
+(as ``eval --workers W --lockstep N`` deals them: batches of N, in turn), each process
+recording the actions its trials sent; then the same W processes' worth of open-loop
+replay: those actions sent again into the same simulation without the policy (the
+physics, the servo and the arm's watch alone, on exactly the simulated seconds of the
+closed loop just measured). Both are timed inside their processes, after the start-up
+(imports, model compilation, loading the policies), which is printed beside them; the
+ratio is of the summed process seconds of each, so it is the cost on W cores whatever
+the share of the work each process drew. A shared (virtual) CPU's speed can drift by
+more than the ratio's margin from one minute to the next, so each is measured
+``--repeat`` times, closed and open in turn, and the least of each kept. The closed
+loop's time is split into the physics its trials stepped (``env.step``), the forwards (one per round of plans) and the
+rest (the policy's execution, the phase tracker, the grasp timer, the success monitor,
+the turns between trials). Each trial is compared with lockstep 1's (outcome, steps).
 
     .venv/bin/python bench/bench_lockstep.py [RUN_DIR] [--task block] [--trials 50]
+        [--workers 2] [--sizes 1,8,16,32,50] [--repeat 2]
 
 RUN_DIR: a run directory or a folder of them (default: the shipped Block Nominal, both
 training seeds: 2 x TRIALS trials).
@@ -17,18 +25,14 @@ training seeds: 2 x TRIALS trials).
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
 import sys
-import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-
-import numpy as np
-
-from egospeedup.eval.replay import replay_file
-from egospeedup.eval.runner import EvalConfig, evaluate_runs
 
 CTRL_DT = 0.1
 
@@ -37,81 +41,136 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run", type=Path, nargs="?", default=ROOT / "data/policies/paper/block/nominal")
     ap.add_argument("--task", default="block")
-    ap.add_argument("--trials", type=int, default=50)
-    ap.add_argument("--sizes", default="1,8,32,100")
-    ap.add_argument("--replay-episodes", type=int, default=40)
+    ap.add_argument("--trials", type=int, default=50, help="configurations (x training seeds)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--sizes", default="1,8,16,32,50")
+    ap.add_argument("--repeat", type=int, default=2, help="measurements of each, the least kept")
     args = ap.parse_args()
-    import torch
-
-    torch.set_num_threads(1)
-    with tempfile.TemporaryDirectory() as tmp:
-        nominal = Path(tmp) / "nominal.h5"
-        from egospeedup.retime import retime_file
-
-        retime_file(ROOT / "data" / args.task / "robot.h5", nominal, factor=1.0)
-        t = time.perf_counter()
-        rep = replay_file(nominal, args.task, limit=args.replay_episodes)
-        wall = time.perf_counter() - t
-        sim = sum(e["steps"] for e in rep["trials"]) * CTRL_DT
+    ctx = mp.get_context("spawn")
     print(
-        f"open-loop replay of the demonstrations: {len(rep['trials'])} episodes, {sim:.0f} "
-        f"simulated s in {wall:.1f} s: {wall / sim:.4f} s per simulated s"
+        f"{args.run} on {args.task}, {args.workers} worker process(es); seconds are summed "
+        "over the processes (cost on that many cores), start-up excluded and shown apart"
     )
-    sent = _recorded_trials(args.run, args.task, args.trials)
-    open_cost = _replay_sent(sent, args.task)
     print()
-    print(
-        "lockstep  trials  simulated s  wall s  s per sim s  x open loop  trials/s  same outcome  same steps"
+    head = (
+        "lockstep  trials  simulated s  start-up s  closed s  = physics + forward + rest  "
+        "open s  x open loop  trials/s  same outcome  same steps"
     )
+    print(head)
     base = None
     for n in (int(x) for x in args.sizes.split(",")):
-        cfg = EvalConfig(args.task, trials=args.trials, workers=1, lockstep=n)
-        t = time.perf_counter()
-        rec = evaluate_runs([args.run], cfg)
-        wall = time.perf_counter() - t
-        trials = rec["trials"]
-        sim = sum(x["steps"] for x in trials) * CTRL_DT
-        key = {(x["config"], x["member"], x["seed"]): x for x in trials}
+        jobs = [
+            (str(args.run), args.task, args.trials, n, w, args.workers) for w in range(args.workers)
+        ]
+        runs = []
+        for _ in range(args.repeat):  # closed, open, closed, open, ...: the least of each
+            with ctx.Pool(args.workers) as pool:
+                closed = pool.map(_closed_share, jobs)
+            with ctx.Pool(args.workers) as pool:
+                opened = pool.map(_open_share, [(args.task, c["sent"]) for c in closed])
+            runs.append((closed, sum(opened)))
+        closed = min((c for c, _ in runs), key=lambda c: sum(x["wall"] for x in c))
+        open_s = min(o for _, o in runs)
+        trials = [t for c in closed for t in c["trials"]]
+        sim = sum(t["steps"] for t in trials) * CTRL_DT
+        parts = Counter()
+        for c in closed:
+            parts.update(c["parts"])
+        wall = sum(c["wall"] for c in closed)
+        rest = wall - parts["physics"] - parts["forward"]
+        key = {(t["run"], t["config"], t["member"], t["seed"]): t for t in trials}
         if base is None:
             base = key
-        same_out = sum(base[k]["success"] == x["success"] for k, x in key.items())
-        same_steps = sum(base[k]["steps"] == x["steps"] for k, x in key.items())
-        print(f"{n:>8}  {len(trials):>6}  {sim:>11.0f}  {wall:>6.1f}  {wall / sim:>11.4f}  "
-              f"{wall / sim / open_cost:>11.2f}  {len(trials) / wall:>8.2f}  "
+        same_out = sum(base[k]["success"] == t["success"] for k, t in key.items())
+        same_steps = sum(base[k]["steps"] == t["steps"] for k, t in key.items())
+        start = max(c["startup"] for c in closed)
+        print(f"{n:>8}  {len(trials):>6}  {sim:>11.0f}  {start:>10.1f}  {wall:>8.1f}  "
+              f"= {parts['physics']:>7.1f} + {parts['forward']:>7.1f} + {rest:>4.1f}  "
+              f"{open_s:>6.1f}  {wall / open_s:>11.3f}  "
+              f"{len(trials) / max(c['wall'] for c in closed):>8.2f}  "
               f"{same_out:>8}/{len(trials):<3}  {same_steps:>6}/{len(trials)}")  # fmt: skip
 
 
-def _recorded_trials(run: Path, task: str, trials: int) -> list[tuple[dict, list]]:
-    """The lockstep-1 trials' configurations and the actions each sent, in order (one
-    closed-loop evaluation with the environment's step recorded)."""
+def _closed_share(job) -> dict:
+    """One worker process's share of the closed loop: ``eval``'s worker, timed after its
+    start-up, with every trial's sent actions and the time in physics and forwards."""
+    t_start = time.perf_counter()
+    run, task, trials, lockstep, w, workers = job
+    import numpy as np
+
+    from egospeedup.eval import lockstep as ls
+    from egospeedup.eval.runner import (
+        EvalConfig,
+        PolicyRow,
+        ToolPolicy,
+        _Worker,
+        expand_method,
+        plan_trials,
+    )
     from egospeedup.sim.env import UR5eEnv
 
-    sent: list[tuple[dict, list]] = []
-    step, reset_to = UR5eEnv.step, UR5eEnv.reset_to
+    cfg = EvalConfig(task, trials=trials, workers=workers, lockstep=lockstep)
+    method = expand_method(Path(run))
+    rows = [PolicyRow(method.label, tuple(ToolPolicy(str(r), cfg) for r in method.runs), {})]
+    specs = plan_trials(rows, cfg, None)
+    batches = [specs[i : i + lockstep] for i in range(0, len(specs), lockstep)][w::workers]
+    worker = _Worker(task, [row.members for row in rows], cfg)
+    while len(worker.envs) < lockstep:
+        worker.envs.append(worker.env.twin())  # built before the clock, as eval reuses them
+    startup = time.perf_counter() - t_start
+
+    parts = Counter()
+    sent: dict[int, tuple[dict, list]] = {}
+    order: list[tuple[dict, list]] = []
+    step, reset_to, run_fwd = UR5eEnv.step, UR5eEnv.reset_to, ls.BatchSampler._run
+    sample = worker.policies[0][0].__class__.sample_chunks
 
     def rec_reset(self, config):
-        sent.append((config, []))
+        sent[id(self)] = (config, [])
+        order.append(sent[id(self)])
         return reset_to(self, config)
 
     def rec_step(self, action, *a, **k):
-        sent[-1][1].append(np.array(action, dtype=np.float64))
-        return step(self, action, *a, **k)
+        sent[id(self)][1].append(np.array(action, dtype=np.float64))
+        t = time.perf_counter()
+        try:
+            return step(self, action, *a, **k)
+        finally:
+            parts["physics"] += time.perf_counter() - t
 
-    UR5eEnv.reset_to, UR5eEnv.step = rec_reset, rec_step
-    try:
-        evaluate_runs([run], EvalConfig(task, trials=trials, workers=1, lockstep=1))
-    finally:
-        UR5eEnv.reset_to, UR5eEnv.step = reset_to, step
-    return [(c, a) for c, a in sent if a]  # not the runner's checks, which step nothing
+    def timed(name, f):
+        def g(*a, **k):
+            t = time.perf_counter()
+            try:
+                return f(*a, **k)
+            finally:
+                parts[name] += time.perf_counter() - t
+
+        return g
+
+    UR5eEnv.reset_to, UR5eEnv.step = timed("physics", rec_reset), rec_step
+    if lockstep > 1:
+        ls.BatchSampler._run = timed("forward", run_fwd)
+    else:
+        type(worker.policies[0][0]).sample_chunks = timed("forward", sample)
+    t = time.perf_counter()
+    out = []
+    for batch in batches:
+        out += worker.run_batch(batch) if lockstep > 1 else [worker.run(s) for s in batch]
+    wall = time.perf_counter() - t
+    trials = [{"run": x.run, "config": x.config, "member": x.member, "seed": x.seed,
+               "success": x.success, "steps": x.steps} for x in out]  # fmt: skip
+    return {"wall": wall, "startup": startup, "parts": dict(parts), "trials": trials,
+            "sent": [(c, a) for c, a in order if a]}  # fmt: skip
 
 
-def _replay_sent(sent: list[tuple[dict, list]], task: str) -> float:
-    """Replay the sent actions open loop (a reset, then each action); prints and returns
-    the wall seconds per simulated second."""
+def _open_share(job) -> float:
+    """Replay one process's sent actions open loop (a reset, then each action, until the
+    arm stops as it did); the wall seconds, after building the simulation."""
+    task, sent = job
     from egospeedup.sim.env import UR5eEnv
 
     env = UR5eEnv(task)
-    steps = sum(len(a) for _, a in sent)
     t = time.perf_counter()
     for config, actions in sent:
         env.reset_to(config)
@@ -119,13 +178,7 @@ def _replay_sent(sent: list[tuple[dict, list]], task: str) -> float:
             env.step(a)
             if env.stop is not None:
                 break
-    wall = time.perf_counter() - t
-    sim = steps * CTRL_DT
-    print(
-        f"open-loop replay of the trials' own actions: {len(sent)} trials, {sim:.0f} "
-        f"simulated s in {wall:.1f} s: {wall / sim:.4f} s per simulated s (the reference)"
-    )
-    return wall / sim
+    return time.perf_counter() - t
 
 
 if __name__ == "__main__":

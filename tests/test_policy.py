@@ -525,3 +525,47 @@ def test_an_exported_config_names_no_machines_folders(tmp_path):
         "argv": ["x", "runs/p", "-o", "/else/q"],
         "n": 3,
     }
+
+
+@pytest.mark.parametrize("backbone", ["dit", "mlp"])
+def test_traced_velocity_is_the_eager_network_bit_for_bit(backbone):
+    from egospeedup.policy.flow import sample
+    from egospeedup.policy.network import ChunkDiT, ChunkMLP, TracedVelocity
+
+    torch.manual_seed(0)
+    h, a, s, d = 6, 3, 2, 5
+    if backbone == "dit":
+        net = ChunkDiT(a, d, h, s, d_model=32, n_layers=2, n_heads=4)
+    else:
+        net = ChunkMLP(a, d, h, s, width=32, n_layers=2)
+    with torch.no_grad():  # every weight random: the zero-initialised gates would hide a path
+        for p in net.parameters():
+            p.normal_(0.0, 0.3)
+    with pytest.raises(ValueError, match="eval mode"):
+        TracedVelocity(net, h, a, s, d)
+    net.eval()
+    traced = TracedVelocity(net, h, a, s, d)
+    gen = torch.Generator().manual_seed(1)
+    for batch in (1, 3, 17, 1, 64, 2):  # past the executor's profiling runs, sizes mixed
+        obs = torch.randn((batch, s, d), generator=gen)
+        x = torch.randn((batch, h, a), generator=gen)
+        t = torch.rand(batch, generator=gen)
+        with torch.inference_mode():
+            cond = net.encode(obs)
+            assert torch.equal(traced(x, t, obs, cond), net(x, t, obs, cond))
+            assert torch.equal(
+                sample(traced, obs, h, a, 4, noise=x), sample(net, obs, h, a, 4, noise=x)
+            )
+
+
+def test_policy_traces_once_for_itself_and_its_forks(toy_run):
+    _, run, _ = toy_run
+    pol = Policy(run)
+    twin = pol.fork()
+    assert not pol._traced  # nothing traced before the first plan
+    obs = np.zeros((pol.obs_steps, pol.meta.obs_dim), np.float32)
+    pol.reset(seed=3)
+    first = pol.predict(obs)
+    assert twin.velocity is pol.velocity
+    twin.reset(seed=3)
+    np.testing.assert_array_equal(twin.predict(obs), first)

@@ -21,6 +21,7 @@ an adaLN-Zero MLP. Shapes: x (B, H, A), t (B,), obs (B, S, D) -> velocity (B, H,
 from __future__ import annotations
 
 import math
+import warnings
 
 import torch
 import torch.nn.functional as F
@@ -243,6 +244,54 @@ class ChunkDiT(nn.Module):
             h = blk(h, c, cond)
         s, b = self.ada_out(c).unsqueeze(1).chunk(2, dim=-1)
         return self.out(self.norm_out(h) * (1 + s) + b)
+
+
+class TracedVelocity:
+    """A velocity network's forward replayed from a TorchScript trace, for inference.
+
+    ``torch.jit.trace`` records the aten operations of one eager forward ``v(x, t, obs,
+    cond)`` and replays them without Python's cost per operation: the same kernels in the
+    same order, so the velocity equals the eager one bit for bit at every batch size
+    (``tests/test_policy.py``), in about half the time of the eager forward at batch 1
+    and 0.65-0.75x at 8-16 on a CPU core, where a forward of the compact networks is
+    mostly Python's dispatch, and 0.9x at 50-100 (``bench/bench_policy.py``). The observation features
+    (:meth:`encode`, once per chunk) stay eager. :func:`egospeedup.policy.flow.sample`
+    takes it in place of the network.
+
+    Args:
+        model: a :class:`ChunkDiT` or :class:`ChunkMLP` in eval mode (the trace records
+            one path: no dropout, ``cond`` always given).
+        horizon, action_dim, obs_steps, obs_dim: the shapes of its inputs, for the
+            one-row example the trace records (any batch size runs afterwards).
+    """
+
+    def __init__(
+        self, model: nn.Module, horizon: int, action_dim: int, obs_steps: int, obs_dim: int
+    ) -> None:
+        if model.training:
+            raise ValueError("trace a network in eval mode (model.eval()): training drops out")
+        self.model = model
+        p = next(model.parameters())
+        x = torch.zeros((1, horizon, action_dim), dtype=p.dtype, device=p.device)
+        obs = torch.zeros((1, obs_steps, obs_dim), dtype=p.dtype, device=p.device)
+        t = torch.zeros(1, dtype=p.dtype, device=p.device)
+        with torch.inference_mode(), warnings.catch_warnings():
+            # torch 2.13 marks TorchScript deprecated in favour of torch.compile, whose
+            # kernels round differently (docs/evaluation.md); the pinned torch has it
+            warnings.simplefilter("ignore", DeprecationWarning)
+            self._forward = torch.jit.trace(
+                model, (x, t, obs, model.encode(obs)), check_trace=False
+            )
+
+    def encode(self, obs: torch.Tensor) -> torch.Tensor:
+        """The network's :meth:`encode` (eager)."""
+        return self.model.encode(obs)
+
+    def __call__(
+        self, x: torch.Tensor, t: torch.Tensor, obs: torch.Tensor, cond: torch.Tensor
+    ) -> torch.Tensor:
+        """x (B, H, A), t (B,), obs (B, S, D), cond = :meth:`encode` (obs) -> (B, H, A)."""
+        return self._forward(x, t, obs, cond)
 
 
 def count_parameters(model: nn.Module) -> int:

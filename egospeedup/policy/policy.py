@@ -19,6 +19,7 @@ from egospeedup.errors import UsageError
 from egospeedup.execution import ExecTempo, Executor, GripperDecoder, PhaseSchema
 from egospeedup.policy.checkpoint import build_model, chunk_base, load_checkpoint
 from egospeedup.policy.flow import sample
+from egospeedup.policy.network import TracedVelocity
 from egospeedup.policy.normalizer import MinMax
 
 __all__ = ["GripperDecoder", "Policy"]
@@ -71,6 +72,7 @@ class Policy:
         self.model = build_model(self.meta, self.cfg).to(self.device)
         self.model.load_state_dict(ck["ema"])
         self.model.eval()
+        self._traced: dict = {}  # the traced forward, made at the first plan; forks share it
         self.obs_norm = MinMax.from_state(ck["obs_norm"]).to(self.device)
         self.act_norm = MinMax.from_state(ck["act_norm"]).to(self.device)
         self.flow_steps = flow_steps or self.cfg.flow_steps
@@ -132,6 +134,17 @@ class Policy:
         return twin
 
     # ---------------------------------------------------------------- properties
+    @property
+    def velocity(self) -> TracedVelocity:
+        """The network's forward as the sampler runs it: traced at the first plan
+        (:class:`~egospeedup.policy.network.TracedVelocity`, bit for bit the eager
+        network, without Python's cost per operation), shared with this policy's forks."""
+        if "net" not in self._traced:
+            self._traced["net"] = TracedVelocity(
+                self.model, self.horizon, self.action_dim, self.obs_steps, self.meta.obs_dim
+            )
+        return self._traced["net"]
+
     @property
     def obs_keys(self) -> list[str]:
         return list(self.meta.obs_keys)
@@ -241,7 +254,7 @@ class Policy:
         obs = self.obs_norm.encode(torch.from_numpy(arr).to(self.device), self.cfg.obs_clip)
         obs = obs.repeat_interleave(n, dim=0)
         x = sample(
-            self.model,
+            self.velocity,
             obs,
             self.horizon,
             self.action_dim,
