@@ -121,6 +121,9 @@ def sample(
 ) -> torch.Tensor:
     """Euler integration of the velocity field from noise: obs (B, S, D) -> (B, H, A) in [-1, 1].
 
+    ``model``: the velocity network, or anything with its ``encode(obs)`` and
+    ``(x, t, obs, cond)`` call (:class:`egospeedup.policy.network.TracedVelocity`).
+
     ``noise``: the (B, H, A) starting noise, where the caller drew it (each row from its
     own trial's generator, :class:`egospeedup.eval.lockstep.BatchSampler`); else drawn
     here from ``generator``."""

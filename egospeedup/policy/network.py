@@ -254,9 +254,9 @@ class TracedVelocity:
     same order, so the velocity equals the eager one bit for bit at every batch size
     (``tests/test_policy.py``), in about half the time of the eager forward at batch 1
     and 0.65-0.75x at 8-16 on a CPU core, where a forward of the compact networks is
-    mostly Python's dispatch, and 0.9x at 50-100 (``bench/bench_policy.py``). The observation features
-    (:meth:`encode`, once per chunk) stay eager. :func:`egospeedup.policy.flow.sample`
-    takes it in place of the network.
+    mostly Python's dispatch, and 0.9x at 50-100 (``bench/bench_policy.py``). The
+    observation features (:meth:`encode`, once per chunk) stay eager.
+    :func:`egospeedup.policy.flow.sample` takes it in place of the network.
 
     Args:
         model: a :class:`ChunkDiT` or :class:`ChunkMLP` in eval mode (the trace records
