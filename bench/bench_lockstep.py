@@ -11,9 +11,11 @@ ratio is of the summed process seconds of each, so it is the cost on W cores wha
 the share of the work each process drew. A shared (virtual) CPU's speed can drift by
 more than the ratio's margin from one minute to the next, so each is measured
 ``--repeat`` times, closed and open in turn, and the least of each kept. The closed
-loop's time is split into the physics its trials stepped (``env.step``), the forwards (one per round of plans) and the
-rest (the policy's execution, the phase tracker, the grasp timer, the success monitor,
-the turns between trials). Each trial is compared with lockstep 1's (outcome, steps).
+loop's time is split into the physics its trials stepped (``env.step``), the forwards
+(one per round of plans) and the rest (the policy's execution, the phase tracker, the
+grasp timer, the success monitor, the turns between trials, and this bench's recording
+of the actions, about a microsecond per step). Each trial is compared with lockstep 1's
+(outcome, steps).
 
     .venv/bin/python bench/bench_lockstep.py [RUN_DIR] [--task block] [--trials 50]
         [--workers 2] [--sizes 1,8,16,32,50] [--repeat 2]
@@ -41,11 +43,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run", type=Path, nargs="?", default=ROOT / "data/policies/paper/block/nominal")
     ap.add_argument("--task", default="block")
-    ap.add_argument("--trials", type=int, default=50, help="configurations (x training seeds)")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--sizes", default="1,8,16,32,50")
-    ap.add_argument("--repeat", type=int, default=2, help="measurements of each, the least kept")
+    ap.add_argument(
+        "--trials", type=_positive, default=50, help="configurations (x training seeds)"
+    )
+    ap.add_argument("--workers", type=_positive, default=2)
+    ap.add_argument("--sizes", type=_sizes, default="1,8,16,32,50", help="lockstep sizes, N,N,...")
+    ap.add_argument(
+        "--repeat", type=_positive, default=2, help="measurements of each, the least kept"
+    )
     args = ap.parse_args()
+    from egospeedup.errors import EgoSpeedupError
+    from egospeedup.eval.runner import expand_method
+
+    try:
+        expand_method(args.run)  # one line for a wrong folder, before any process starts
+    except EgoSpeedupError as exc:
+        ap.error(str(exc))
     ctx = mp.get_context("spawn")
     print(
         f"{args.run} on {args.task}, {args.workers} worker process(es); seconds are summed "
@@ -58,7 +71,7 @@ def main() -> None:
     )
     print(head)
     base = None
-    for n in (int(x) for x in args.sizes.split(",")):
+    for n in args.sizes:
         jobs = [
             (str(args.run), args.task, args.trials, n, w, args.workers) for w in range(args.workers)
         ]
@@ -91,6 +104,19 @@ def main() -> None:
               f"{same_out:>8}/{len(trials):<3}  {same_steps:>6}/{len(trials)}")  # fmt: skip
 
 
+def _positive(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return int(text)
+
+
+def _sizes(text: str) -> list[int]:
+    try:
+        return [_positive(x.strip()) for x in text.split(",")]
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"{exc} in {text!r}; expected e.g. 1,8,16") from None
+
+
 def _closed_share(job) -> dict:
     """One worker process's share of the closed loop: ``eval``'s worker, timed after its
     start-up, with every trial's sent actions and the time in physics and forwards."""
@@ -107,6 +133,7 @@ def _closed_share(job) -> dict:
         expand_method,
         plan_trials,
     )
+    from egospeedup.policy.policy import Policy
     from egospeedup.sim.env import UR5eEnv
 
     cfg = EvalConfig(task, trials=trials, workers=workers, lockstep=lockstep)
@@ -122,8 +149,7 @@ def _closed_share(job) -> dict:
     parts = Counter()
     sent: dict[int, tuple[dict, list]] = {}
     order: list[tuple[dict, list]] = []
-    step, reset_to, run_fwd = UR5eEnv.step, UR5eEnv.reset_to, ls.BatchSampler._run
-    sample = worker.policies[0][0].__class__.sample_chunks
+    step, reset_to = UR5eEnv.step, UR5eEnv.reset_to
 
     def rec_reset(self, config):
         sent[id(self)] = (config, [])
@@ -149,10 +175,10 @@ def _closed_share(job) -> dict:
         return g
 
     UR5eEnv.reset_to, UR5eEnv.step = timed("physics", rec_reset), rec_step
-    if lockstep > 1:
-        ls.BatchSampler._run = timed("forward", run_fwd)
+    if lockstep > 1:  # one call per round of plans
+        ls.BatchSampler._run = timed("forward", ls.BatchSampler._run)
     else:
-        type(worker.policies[0][0]).sample_chunks = timed("forward", sample)
+        Policy.sample_chunks = timed("forward", Policy.sample_chunks)
     t = time.perf_counter()
     out = []
     for batch in batches:

@@ -24,6 +24,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from egospeedup.errors import EgoSpeedupError
 from egospeedup.policy.config import TrainConfig
 from egospeedup.policy.flow import sample
 from egospeedup.policy.policy import Policy
@@ -38,6 +39,10 @@ def main() -> None:
         "--shipped", type=Path, default=ROOT / "data/policies/paper/block/nominal/seed0"
     )
     args = ap.parse_args()
+    try:
+        shipped = Policy(args.shipped)  # before training: one line for a wrong folder
+    except EgoSpeedupError as exc:
+        ap.error(str(exc))
     with tempfile.TemporaryDirectory() as tmp:
         cfg = TrainConfig(
             steps=args.steps, checkpoint_every=args.steps, log_every=args.steps, warmup_steps=10
@@ -64,8 +69,7 @@ def main() -> None:
             print(
                 f"predict, batch 1, 1 thread, {steps:>2} flow steps: {(time.perf_counter() - t) / n * 1e3:.2f} ms"
             )
-    shipped = Policy(args.shipped)
-    print(f"\n{args.shipped.relative_to(ROOT)}: one plan (10 flow steps), 1 thread, ms per plan")
+    print(f"\n{args.shipped}: one plan (10 flow steps), 1 thread, ms per plan")
     print("batch    eager  traced  traced / eager")
     for batch in (1, 8, 16, 50, 100):
         obs = torch.zeros((batch, shipped.obs_steps, shipped.meta.obs_dim))
